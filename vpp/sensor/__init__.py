@@ -1,0 +1,20 @@
+"""The simulated camera: pinhole model, batched exact voxel ray casting, depth frames."""
+
+from vpp.sensor.camera import PinholeCamera, rotation_from_ypr, world_rays
+from vpp.sensor.depth_camera import DepthCamera, Scan, integrate_points
+from vpp.sensor.kernels import CastResult, cast_rays, pack_labels
+from vpp.sensor.traversal import Traversal, traverse
+
+__all__ = [
+    "CastResult",
+    "DepthCamera",
+    "PinholeCamera",
+    "Scan",
+    "Traversal",
+    "cast_rays",
+    "integrate_points",
+    "pack_labels",
+    "rotation_from_ypr",
+    "traverse",
+    "world_rays",
+]

@@ -1,0 +1,300 @@
+"""The hot kernel: batched exact voxel traversal of camera rays, in NVIDIA Warp.
+
+One kernel source serves both devices. On CUDA a launch runs one thread per ray; on the
+CPU Warp runs a launch on one thread, so :func:`cast_rays` splits the environments into
+chunks and launches them from a thread pool (Warp releases the GIL while a CPU kernel
+runs). Chosen over numba by measurement (see ``benchmarks/camera.py`` and the docs'
+performance page): within ~15 % of a numba ``prange`` kernel on 2 CPU cores, and the same
+source runs on CUDA, where numba would need a second kernel.
+
+Storage contract (owned by :class:`vpp.world.belief.BeliefMap`): a world is a
+``(G, N)`` uint8 tensor, ``N`` a multiple of 4, one byte per cell in C order, whose low two
+bits are the cell's label code and whose bit 7 is the *known* flag. A plain ground-truth
+label grid is a valid world with no cell known. When ``mark`` is set, every cell a ray
+passes or stops in gets its known flag set; a cell whose flag this launch set is counted
+once, under its label, however many rays pass it (an atomic OR on the 32-bit word that
+holds the byte returns the old flag).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import torch
+import warp as wp
+
+from vpp.world.belief import KNOWN_BIT, LABEL_MASK
+from vpp.world.grid import GridGeometry
+
+# Silence Warp's start-up banner, per-module build lines and the no-CUDA-driver warning on CPU machines.
+wp.config.log_level = wp.LOG_ERROR
+
+_FAR = 1.0e300
+KNOWN_BIT = wp.constant(KNOWN_BIT)
+LABEL_MASK = wp.constant(LABEL_MASK)  # "no boundary ahead" on an axis the ray does not move along
+
+_init_lock = threading.Lock()
+_initialised = False
+_pool: ThreadPoolExecutor | None = None
+
+
+def _ensure_warp() -> None:
+    global _initialised
+    with _init_lock:
+        if not _initialised:
+            wp.init()
+            _initialised = True
+
+
+@wp.kernel
+def _cast_kernel(
+    world: wp.array2d(dtype=wp.int32),
+    world_index: wp.array1d(dtype=wp.int32),
+    origins: wp.array2d(dtype=wp.float64),
+    dirs: wp.array3d(dtype=wp.float64),
+    max_t: wp.float64,
+    nx: int,
+    ny: int,
+    nz: int,
+    mark: int,
+    out_t: wp.array2d(dtype=wp.float64),
+    out_label: wp.array2d(dtype=wp.int32),
+    counts: wp.array2d(dtype=wp.int32),
+):
+    b, r = wp.tid()
+    g = world_index[b]
+    ox = origins[b, 0]
+    oy = origins[b, 1]
+    oz = origins[b, 2]
+    dx = dirs[b, r, 0]
+    dy = dirs[b, r, 1]
+    dz = dirs[b, r, 2]
+    zero = wp.float64(0.0)
+    far = wp.float64(_FAR)
+    out_t[b, r] = far
+    out_label[b, r] = 0
+
+    # Slab test: the part [t0, t1) of the segment inside the grid box (cell units).
+    t0 = zero
+    t1 = max_t
+    if dx != zero:
+        ta = (zero - ox) / dx
+        tb = (wp.float64(nx) - ox) / dx
+        t0 = wp.max(t0, wp.min(ta, tb))
+        t1 = wp.min(t1, wp.max(ta, tb))
+    elif ox < zero or ox >= wp.float64(nx):
+        t1 = -wp.float64(1.0)
+    if dy != zero:
+        ta = (zero - oy) / dy
+        tb = (wp.float64(ny) - oy) / dy
+        t0 = wp.max(t0, wp.min(ta, tb))
+        t1 = wp.min(t1, wp.max(ta, tb))
+    elif oy < zero or oy >= wp.float64(ny):
+        t1 = -wp.float64(1.0)
+    if dz != zero:
+        ta = (zero - oz) / dz
+        tb = (wp.float64(nz) - oz) / dz
+        t0 = wp.max(t0, wp.min(ta, tb))
+        t1 = wp.min(t1, wp.max(ta, tb))
+    elif oz < zero or oz >= wp.float64(nz):
+        t1 = -wp.float64(1.0)
+    if not (t0 < t1):
+        return
+
+    ix = wp.clamp(int(wp.floor(ox + t0 * dx)), 0, nx - 1)
+    iy = wp.clamp(int(wp.floor(oy + t0 * dy)), 0, ny - 1)
+    iz = wp.clamp(int(wp.floor(oz + t0 * dz)), 0, nz - 1)
+    sx = 1
+    sy = 1
+    sz = 1
+    tnx = far
+    tny = far
+    tnz = far
+    tdx = far
+    tdy = far
+    tdz = far
+    if dx < zero:
+        sx = -1
+    if dy < zero:
+        sy = -1
+    if dz < zero:
+        sz = -1
+    if dx != zero:
+        tnx = (wp.float64(ix + wp.max(sx, 0)) - ox) / dx
+        tdx = wp.abs(wp.float64(1.0) / dx)
+    if dy != zero:
+        tny = (wp.float64(iy + wp.max(sy, 0)) - oy) / dy
+        tdy = wp.abs(wp.float64(1.0) / dy)
+    if dz != zero:
+        tnz = (wp.float64(iz + wp.max(sz, 0)) - oz) / dz
+        tdz = wp.abs(wp.float64(1.0) / dz)
+
+    t = t0
+    while True:
+        flat = (ix * ny + iy) * nz + iz
+        word = flat >> 2
+        shift = (flat & 3) * 8
+        value = (world[g, word] >> shift) & 255
+        label = value & LABEL_MASK
+        if mark != 0 and value < KNOWN_BIT:
+            old = wp.atomic_or(world, g, word, KNOWN_BIT << shift)
+            if ((old >> shift) & KNOWN_BIT) == 0:
+                wp.atomic_add(counts, b, label, 1)
+        if label >= 2:
+            out_t[b, r] = t
+            out_label[b, r] = label
+            return
+        # Step to the next cell across the nearest boundary (lowest axis on ties).
+        if tnx <= tny and tnx <= tnz:
+            t = tnx
+            ix += sx
+            tnx += tdx
+            if ix < 0 or ix >= nx:
+                return
+        elif tny <= tnz:
+            t = tny
+            iy += sy
+            tny += tdy
+            if iy < 0 or iy >= ny:
+                return
+        else:
+            t = tnz
+            iz += sz
+            tnz += tdz
+            if iz < 0 or iz >= nz:
+                return
+        if not (t < t1):
+            return
+
+
+@dataclass
+class CastResult:
+    """What :func:`cast_rays` returns.
+
+    Attributes:
+        distance: ``(B, R)`` float64, metres along the ray to the entry of the cell where it
+            stopped on an occupied or ROI cell; ``inf`` where it stopped on nothing.
+        label: ``(B, R)`` uint8 label of that cell, 0 (unknown) where none.
+        new_counts: ``(B, 4)`` int64 cells whose known flag this call set, by label code
+            (all zeros unless ``mark``).
+    """
+
+    distance: torch.Tensor
+    label: torch.Tensor
+    new_counts: torch.Tensor
+
+
+def _num_workers() -> int:
+    return max(1, min(os.cpu_count() or 1, torch.get_num_threads()))
+
+
+def _executor() -> ThreadPoolExecutor:
+    global _pool
+    if _pool is None:
+        _pool = ThreadPoolExecutor(max_workers=_num_workers(), thread_name_prefix="vpp-raycast")
+    return _pool
+
+
+def cast_rays(
+    world: torch.Tensor,
+    geometry: GridGeometry,
+    origins: torch.Tensor,
+    directions: torch.Tensor,
+    max_range: float,
+    *,
+    world_index: torch.Tensor | None = None,
+    mark: bool = False,
+) -> CastResult:
+    """Cast ``R`` rays from each of ``B`` origins through packed worlds.
+
+    Args:
+        world: ``(G, N)`` uint8 packed worlds (see the module docstring), contiguous, on
+            the device the rays are on; ``N`` is a multiple of 4 and covers the grid.
+        geometry: the grid the worlds live on.
+        origins: ``(B, 3)`` ray origins in metres.
+        directions: ``(B, R, 3)`` unit ray directions.
+        max_range: segment length in metres.
+        world_index: ``(B,)`` which world each environment reads (default ``arange(B)``).
+        mark: set the known flag of every visited cell and count the new ones.
+
+    Returns:
+        A :class:`CastResult`.
+    """
+    _ensure_warp()
+    device = directions.device
+    B, R, _ = directions.shape
+    if world.dtype != torch.uint8 or world.dim() != 2 or world.shape[1] % 4 or not world.is_contiguous():
+        raise ValueError("world must be a contiguous (G, N) uint8 tensor with N a multiple of 4")
+    if world.shape[1] < geometry.num_cells:
+        raise ValueError(f"world holds {world.shape[1]} cells, the grid needs {geometry.num_cells}")
+    if world.device != device:
+        raise ValueError(f"world is on {world.device} but the rays are on {device}")
+    if world_index is None:
+        world_index = torch.arange(B, device=device)
+    res = geometry.resolution
+    grid_origin = torch.tensor(geometry.origin, dtype=torch.float64, device=device)
+    o = ((origins.to(torch.float64) - grid_origin) / res).contiguous()
+    d = directions.to(torch.float64).contiguous()
+    idx = world_index.to(device=device, dtype=torch.int32).contiguous()
+    out_t = torch.empty(B, R, dtype=torch.float64, device=device)
+    out_label = torch.empty(B, R, dtype=torch.int32, device=device)
+    counts = torch.zeros(B, 4, dtype=torch.int32, device=device)
+    words = world.view(torch.int32)
+    nx, ny, nz = geometry.shape
+    max_t = max_range / res
+
+    def launch(lo: int, hi: int, stream: wp.Stream | None = None) -> None:
+        wp.launch(
+            _cast_kernel,
+            dim=(hi - lo, R),
+            inputs=[
+                wp.from_torch(words),
+                wp.from_torch(idx[lo:hi]),
+                wp.from_torch(o[lo:hi]),
+                wp.from_torch(d[lo:hi]),
+                wp.float64(max_t),
+                nx,
+                ny,
+                nz,
+                int(mark),
+                wp.from_torch(out_t[lo:hi]),
+                wp.from_torch(out_label[lo:hi]),
+                wp.from_torch(counts[lo:hi]),
+            ],
+            device=str(device) if device.type == "cuda" else "cpu",
+            stream=stream,
+        )
+
+    if device.type == "cuda":
+        launch(0, B, stream=wp.stream_from_torch(torch.cuda.current_stream(device)))
+    else:
+        # Warp's CPU launches are serial; chunks of whole environments go to separate
+        # threads. Environments never share a world row when marking, so no two threads
+        # write the same byte (Warp's CPU atomics are not thread-safe across launches).
+        if mark and world_index.numel() != torch.unique(world_index).numel():
+            raise ValueError("mark=True needs a world row per environment (world_index must be unique)")
+        workers = min(_num_workers(), B)
+        bounds = [round(i * B / workers) for i in range(workers + 1)]
+        if workers == 1:
+            launch(0, B)
+        else:
+            list(_executor().map(lambda i: launch(bounds[i], bounds[i + 1]), range(workers)))
+
+    distance = torch.where(out_t >= _FAR, torch.full_like(out_t, float("inf")), out_t * res)
+    return CastResult(distance=distance, label=out_label.to(torch.uint8), new_counts=counts.to(torch.int64))
+
+
+def pack_labels(labels: torch.Tensor) -> torch.Tensor:
+    """``(G, X, Y, Z)`` uint8 label grids as ``(G, N)`` packed worlds (no cell known).
+
+    ``N`` is the cell count rounded up to whole 32-bit words; the padding is free space
+    that no ray reaches.
+    """
+    flat = labels.reshape(labels.shape[0], -1)
+    n = flat.shape[1]
+    out = torch.zeros(flat.shape[0], (n + 3) // 4 * 4, dtype=torch.uint8, device=labels.device)
+    out[:, :n] = flat
+    return out
