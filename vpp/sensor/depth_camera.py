@@ -24,6 +24,8 @@ from vpp.sensor.traversal import traverse
 from vpp.world.belief import BeliefMap
 from vpp.world.labels import Label
 
+_FACE_NUDGE = 1e-6  # cells
+
 
 @dataclass
 class Scan:
@@ -105,7 +107,10 @@ class DepthCamera:
             index = torch.zeros(position.shape[0], dtype=torch.long, device=device) if world.shape[0] == 1 else None
             cast = cast_rays(world, belief.geometry, position, dirs, max_range, world_index=world_index or index)
             distance = self._noisy(cast.distance, generator)
-            new_counts = integrate_points(belief, position, dirs, distance, cast.label == Label.ROI, max_range)
+            # A noise-free hit lies exactly on the face of its cell; move the point a hair
+            # inside so that it is binned into the cell the ray hit, not its neighbour.
+            inside = distance + _FACE_NUDGE * belief.geometry.resolution
+            new_counts = integrate_points(belief, position, dirs, inside, cast.label == Label.ROI, max_range)
         B = position.shape[0]
         H, W = self.camera.height, self.camera.width
         depth = torch.where(torch.isfinite(distance), distance * self._axis_cosines(device), 0.0)
