@@ -55,7 +55,8 @@ def _cast_kernel(
     world_index: wp.array1d(dtype=wp.int32),
     origins: wp.array2d(dtype=wp.float64),
     dirs: wp.array3d(dtype=wp.float64),
-    max_t: wp.float64,
+    t_begin: wp.array2d(dtype=wp.float64),
+    t_end: wp.array2d(dtype=wp.float64),
     nx: int,
     ny: int,
     nz: int,
@@ -77,9 +78,9 @@ def _cast_kernel(
     out_t[b, r] = far
     out_label[b, r] = 0
 
-    # Slab test: the part [t0, t1) of the segment inside the grid box (cell units).
-    t0 = zero
-    t1 = max_t
+    # Slab test: the part [t0, t1) of the segment [t_begin, t_end) inside the grid box (cell units).
+    t0 = t_begin[b, r]
+    t1 = t_end[b, r]
     if dx != zero:
         ta = (zero - ox) / dx
         tb = (wp.float64(nx) - ox) / dx
@@ -203,8 +204,9 @@ def cast_rays(
     geometry: GridGeometry,
     origins: torch.Tensor,
     directions: torch.Tensor,
-    max_range: float,
+    max_range: float | torch.Tensor,
     *,
+    start: torch.Tensor | None = None,
     world_index: torch.Tensor | None = None,
     mark: bool = False,
 ) -> CastResult:
@@ -216,7 +218,9 @@ def cast_rays(
         geometry: the grid the worlds live on.
         origins: ``(B, 3)`` ray origins in metres.
         directions: ``(B, R, 3)`` unit ray directions.
-        max_range: segment length in metres.
+        max_range: where each ray ends, metres from its origin: a number or ``(B, R)``.
+        start: ``(B, R)`` where each ray starts, metres from its origin (default 0); cells
+            before it are neither tested nor marked (e.g. empty space before a region).
         world_index: ``(B,)`` which world each environment reads (default ``arange(B)``).
         mark: set the known flag of every visited cell and count the new ones.
 
@@ -239,12 +243,16 @@ def cast_rays(
     o = ((origins.to(torch.float64) - grid_origin) / res).contiguous()
     d = directions.to(torch.float64).contiguous()
     idx = world_index.to(device=device, dtype=torch.int32).contiguous()
+    t_end = (torch.as_tensor(max_range, dtype=torch.float64, device=device) / res).expand(B, R).contiguous()
+    if start is None:
+        t_begin = torch.zeros(B, R, dtype=torch.float64, device=device)
+    else:
+        t_begin = (start.to(device=device, dtype=torch.float64) / res).expand(B, R).contiguous()
     out_t = torch.empty(B, R, dtype=torch.float64, device=device)
     out_label = torch.empty(B, R, dtype=torch.int32, device=device)
     counts = torch.zeros(B, 4, dtype=torch.int32, device=device)
     words = world.view(torch.int32)
     nx, ny, nz = geometry.shape
-    max_t = max_range / res
 
     def launch(lo: int, hi: int, stream: wp.Stream | None = None) -> None:
         wp.launch(
@@ -255,7 +263,8 @@ def cast_rays(
                 wp.from_torch(idx[lo:hi]),
                 wp.from_torch(o[lo:hi]),
                 wp.from_torch(d[lo:hi]),
-                wp.float64(max_t),
+                wp.from_torch(t_begin[lo:hi]),
+                wp.from_torch(t_end[lo:hi]),
                 nx,
                 ny,
                 nz,
