@@ -1,0 +1,33 @@
+"""The README's quick start is what CI runs, and the package lists every subpackage."""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _commands(text: str) -> list[str]:
+    return [block.strip() for block in re.findall(r"```bash\n(.*?)```", text, flags=re.S)]
+
+
+def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
+    commands = _commands((ROOT / "README.md").read_text())
+    assert len(commands) == 2, commands
+    main_job, tests = commands
+    assert "pip install" in main_job and "pip install" in tests
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert tests in ci, f"the README's test command {tests!r} must appear verbatim in .ci/run"
+
+
+def test_every_vpp_folder_is_a_listed_package():
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "vpp").rglob("__init__.py")}
+    assert found | {"vpp.conf"} == listed
