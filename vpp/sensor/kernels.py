@@ -28,6 +28,7 @@ import warp as wp
 
 from vpp.world.belief import KNOWN_BIT, LABEL_MASK
 from vpp.world.grid import GridGeometry
+from vpp.world.memory import zeros_huge
 
 # Silence Warp's start-up banner, per-module build lines and the no-CUDA-driver warning on CPU machines.
 wp.config.log_level = wp.LOG_ERROR
@@ -304,6 +305,6 @@ def pack_labels(labels: torch.Tensor) -> torch.Tensor:
     """
     flat = labels.reshape(labels.shape[0], -1)
     n = flat.shape[1]
-    out = torch.zeros(flat.shape[0], (n + 3) // 4 * 4, dtype=torch.uint8, device=labels.device)
+    out = zeros_huge((flat.shape[0], (n + 3) // 4 * 4), torch.uint8, labels.device)
     out[:, :n] = flat
     return out

@@ -39,6 +39,7 @@ import torch
 
 from vpp.world.grid import GridGeometry, LabelGrid
 from vpp.world.labels import Label
+from vpp.world.memory import zeros_huge
 
 #: Packed-world layout (ideal mode): label code in the low two bits, known flag in bit 7.
 KNOWN_BIT = 0x80
@@ -158,10 +159,10 @@ class BeliefMap:
         n = geometry.num_cells
         if mode == "ideal":
             # Until reset() provides the truth, every cell is unknown with label code 0.
-            self.world = torch.zeros(batch_size, _padded(n), dtype=torch.uint8, device=self.device)
+            self.world = zeros_huge((batch_size, _padded(n)), torch.uint8, self.device)
         else:
-            self.occupancy = torch.zeros(batch_size, n, dtype=torch.uint8, device=self.device)
-            self.roi = torch.zeros(batch_size, n, dtype=torch.uint8, device=self.device)
+            self.occupancy = zeros_huge((batch_size, n), torch.uint8, self.device)
+            self.roi = zeros_huge((batch_size, n), torch.uint8, self.device)
 
     # ------------------------------------------------------------------ state
     @property
