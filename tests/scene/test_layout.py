@@ -1,0 +1,185 @@
+"""Scene layout: reproducibility, spacing, margins, boxes, fruits, impossible configs."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from vpp.scene import PlantParams, Scene, SceneConfig, generate_plant, make_scene
+from vpp.world import Label
+
+RES = 0.05  # coarse: 80 x 80 x 30 cells for the default 4 x 4 x 1.5 m world
+
+
+def _config(**overrides) -> SceneConfig:
+    return SceneConfig(resolution=RES, **overrides)
+
+
+def _footprint_gap(a, b) -> float:
+    """Distance between two plants' boxes in x/y (0 when they touch or overlap)."""
+    gx = max(0.0, max(a.box_min[0] - b.box_max[0], b.box_min[0] - a.box_max[0]))
+    gy = max(0.0, max(a.box_min[1] - b.box_max[1], b.box_min[1] - a.box_max[1]))
+    return math.hypot(gx, gy)
+
+
+def _check_scene(scene: Scene, config: SceneConfig) -> None:
+    """Everything a scene promises, checked against its ground-truth cells."""
+    gt = scene.ground_truth
+    res = gt.geometry.resolution
+    assert gt.geometry.origin == (0.0, 0.0, 0.0)
+    assert gt.geometry.size == pytest.approx(config.world_size)
+    assert len(scene.plants) == config.num_plants
+    inside_some_box = torch.zeros(gt.geometry.shape, dtype=torch.bool)
+    for i, p in enumerate(scene.plants):
+        lo = [round(v / res) for v in p.box_min]
+        hi = [round(v / res) for v in p.box_max]
+        window = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
+        block = gt.labels[window]
+        inside_some_box[window] = True
+        # Plants stand on the ground, and the box is tight around the plant's cells.
+        assert p.box_min[2] == 0.0 and (block[:, :, 0] != Label.FREE).any()
+        for axis in range(3):
+            solid = (block != Label.FREE).any(dim=tuple(d for d in range(3) if d != axis))
+            assert solid[0] and solid[-1], (i, axis)
+        # Wall margin.
+        assert min(p.box_min[:2]) >= config.wall_margin - 1e-9
+        assert p.box_max[0] <= config.world_size[0] - config.wall_margin + 1e-9
+        assert p.box_max[1] <= config.world_size[1] - config.wall_margin + 1e-9
+        assert p.box_max[2] <= config.world_size[2] + 1e-9
+        for q in scene.plants[:i]:
+            assert _footprint_gap(p, q) >= config.min_spacing - 1e-9
+    # The collision boxes hold every non-free cell.
+    assert ((gt.labels != Label.FREE) <= inside_some_box).all()
+    assert not (gt.labels == Label.UNKNOWN).any()
+    # The fruit list accounts for every ROI cell, each fruit inside its plant's box.
+    assert sum(f.num_cells for f in scene.fruits) == gt.count(Label.ROI)
+    for f in scene.fruits:
+        p = scene.plants[f.plant]
+        lo = [round(v / res) for v in f.box_min]
+        hi = [round(v / res) for v in f.box_max]
+        assert all(a >= b - 1e-9 for a, b in zip(f.box_min, p.box_min, strict=True))
+        assert all(a <= b + 1e-9 for a, b in zip(f.box_max, p.box_max, strict=True))
+        roi_in_box = int((gt.labels[tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))] == Label.ROI).sum())
+        assert roi_in_box >= f.num_cells
+        centre_cell = gt.geometry.world_to_cell(torch.tensor(f.centre))
+        assert gt.geometry.contains_cell(centre_cell)
+
+
+def test_default_config_is_the_reference_world() -> None:
+    c = SceneConfig()
+    assert c.world_size == (4.0, 4.0, 1.5) and c.resolution == 0.01 and c.num_plants == 4
+    assert c.min_spacing == 0.5 and c.wall_margin == 0.3
+    assert c.random_flip and c.random_swap and not c.random_yaw
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_scene_keeps_its_promises(seed: int) -> None:
+    config = _config()
+    _check_scene(make_scene(config, seed), config)
+
+
+@pytest.mark.parametrize("num_plants", [1, 2, 6, 8])
+def test_scene_sizes_of_the_paper_study(num_plants: int) -> None:
+    config = _config(num_plants=num_plants)
+    _check_scene(make_scene(config, seed=3), config)
+
+
+def test_same_seed_same_scene_different_seed_different_scene() -> None:
+    config = _config()
+    a, b, c = make_scene(config, 7), make_scene(config, 7), make_scene(config, 8)
+    assert torch.equal(a.ground_truth.labels, b.ground_truth.labels)
+    assert a.plants == b.plants and a.fruits == b.fruits and a.seed == 7
+    assert not torch.equal(a.ground_truth.labels, c.ground_truth.labels)
+
+
+def test_flips_and_swaps_are_drawn_and_applied() -> None:
+    config = _config(num_plants=8)
+    plants = [p for seed in range(3) for p in make_scene(config, seed).plants]
+    assert any(p.flip_x for p in plants) and any(not p.flip_x for p in plants)
+    assert any(p.swap_xy for p in plants) and any(p.flip_y for p in plants)
+    fixed = [p for p in make_scene(_config(random_flip=False, random_swap=False), 0).plants]
+    assert not any(p.flip_x or p.flip_y or p.swap_xy for p in fixed)
+
+
+def test_random_yaw_scene() -> None:
+    config = _config(random_yaw=True)
+    scene = make_scene(config, seed=4)
+    assert all(0.0 <= p.yaw < 2 * math.pi for p in scene.plants) and any(p.yaw for p in scene.plants)
+    _check_scene(scene, config)
+
+
+def test_templates_and_weights() -> None:
+    a = generate_plant(PlantParams.preset("no_fruit"), RES, seed=1)
+    b = generate_plant(PlantParams.preset("one_fruit"), RES, seed=1)
+    only_b = make_scene(_config(plants=(a, b), plant_weights=(0.0, 1.0)), seed=0)
+    assert {p.name for p in only_b.plants} == {b.name}
+    assert len(only_b.fruits) == 4
+    both = make_scene(_config(num_plants=8), seed=0, templates=[a, b])
+    assert {p.name for p in both.plants} == {a.name, b.name}
+    mixed = make_scene(_config(plants=("no_fruit", PlantParams.preset("one_fruit")), num_plants=8), seed=1)
+    assert {p.name.split("#")[0] for p in mixed.plants} == {"no_fruit", "one_fruit"}
+    _check_scene(mixed, _config(num_plants=8))
+
+
+def test_positions_place_the_template_frame() -> None:
+    scene = make_scene(_config(), seed=5)
+    for p in scene.plants:
+        t = p.template
+        assert p.box_min == pytest.approx(tuple(a + b for a, b in zip(t.box_min, p.position, strict=True)))
+        assert p.position[2] == 0.0
+
+
+def test_impossible_configs_raise_naming_the_values() -> None:
+    with pytest.raises(ValueError, match=r"num_plants=8.*min_spacing=1\.5"):
+        make_scene(_config(num_plants=8, min_spacing=1.5), seed=0)
+    # Passes the area bound but jams every time: bounded attempts, then the error.
+    with pytest.raises(ValueError, match=r"max_attempts=5"):
+        make_scene(_config(num_plants=8, min_spacing=1.0, max_attempts=5), seed=0)
+    with pytest.raises(ValueError, match="does not fit"):
+        make_scene(_config(world_size=(1.0, 1.0, 1.5), num_plants=1), seed=0)
+    with pytest.raises(ValueError, match="does not fit"):
+        make_scene(_config(world_size=(4.0, 4.0, 0.4)), seed=0)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "field"),
+    [
+        ({"num_plants": 0}, "num_plants"),
+        ({"world_size": (4.0, -1.0, 1.5)}, "world_size"),
+        ({"resolution": 0.0}, "resolution"),
+        ({"min_spacing": -0.1}, "min_spacing"),
+        ({"plants": ()}, "plants"),
+        ({"plant_weights": (1.0, 2.0)}, "plant_weights"),
+    ],
+)
+def test_bad_configs_raise_naming_the_field(overrides: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        SceneConfig(**overrides)
+
+
+def test_unknown_preset_and_resolution_mismatch_raise() -> None:
+    with pytest.raises(ValueError, match="tomato"):
+        _config(plants=("tomato",))
+    coarse = generate_plant(PlantParams(), 0.1, seed=0)
+    with pytest.raises(ValueError, match="resolution"):
+        make_scene(_config(), seed=0, templates=[coarse])
+
+
+def test_default_scene_at_one_centimetre() -> None:
+    """The reference world: 400 x 400 x 150 cells, four plants."""
+    config = SceneConfig()
+    scene = make_scene(config, seed=0)
+    assert scene.ground_truth.geometry.shape == (400, 400, 150)
+    _check_scene(scene, config)
+
+
+def test_vg07_6_scene(vg07_6) -> None:
+    from vpp.scene.templates import load_vg07_6
+
+    plant = load_vg07_6(vg07_6, resolution=RES)
+    config = _config(num_plants=4)
+    scene = make_scene(config, seed=2, templates=[plant])
+    assert len(scene.fruits) == 4 * plant.num_fruits
+    _check_scene(scene, config)

@@ -1,0 +1,222 @@
+"""Plant templates: construction, fruit records, flips/swaps/yaw, and loaded plants."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+from scipy import ndimage
+
+from vpp.scene import PlantParams, PlantTemplate, generate_plant, label_fruits
+from vpp.scene.templates import (
+    VG07_6_FRUIT_SCALE,
+    fruit_stats,
+    load_plant,
+    load_vg07_6,
+    read_fruit_boxes,
+)
+from vpp.world import GridGeometry, Label, LabelGrid
+from vpp.world.io import voxelize, write_binvox
+
+RES = 0.02
+
+
+def _toy_labels() -> torch.Tensor:
+    """A 1-cell stem with two separate 2x2x2 fruits, in a padded array."""
+    labels = torch.full((9, 7, 8), int(Label.FREE), dtype=torch.uint8)
+    labels[4, 3, 1:8] = Label.OCCUPIED
+    labels[5:7, 3:5, 4:6] = Label.ROI
+    labels[1:3, 1:3, 2:4] = Label.ROI
+    return labels
+
+
+@pytest.fixture(scope="module")
+def plant() -> PlantTemplate:
+    return generate_plant(PlantParams(), RES, seed=2)
+
+
+def _assert_fruits_match_cells(t: PlantTemplate) -> None:
+    """The template's fruit records are what its cells say (up to float rounding)."""
+    recomputed = fruit_stats(t.fruit_index, t.grid.geometry)
+    assert len(t.fruits) == len(recomputed)
+    for f, g in zip(t.fruits, recomputed, strict=True):
+        assert f.num_cells == g.num_cells
+        for a, b in ((f.centre, g.centre), (f.box_min, g.box_min), (f.box_max, g.box_max)):
+            assert a == pytest.approx(b, abs=1e-9)
+    assert ((t.fruit_index > 0) == (t.grid.labels == Label.ROI)).all()
+
+
+def test_from_labels_trims_centres_and_finds_fruits() -> None:
+    t = PlantTemplate.from_labels("toy", _toy_labels(), resolution=0.1)
+    assert t.shape == (6, 4, 7)  # trimmed to the plant: x 1..6, y 1..4, z 1..7
+    assert t.box_min == pytest.approx((-0.3, -0.2, 0.0))
+    assert t.height == pytest.approx(0.7)
+    assert t.num_fruits == 2
+    assert sorted(f.num_cells for f in t.fruits) == [8, 8]
+    _assert_fruits_match_cells(t)
+
+
+def test_from_labels_rejects_an_empty_grid() -> None:
+    with pytest.raises(ValueError, match="no plant cell"):
+        PlantTemplate.from_labels("empty", torch.ones((3, 3, 3), dtype=torch.uint8), 0.1)
+
+
+def test_label_fruits_splits_touching_fruits_not_single_ones() -> None:
+    spheres = [trimesh.creation.icosphere(3, radius=0.03).apply_translation((0, 0, z)) for z in (0.0, 0.06)]
+    two = voxelize([(s, Label.ROI) for s in spheres], 0.01, fill=True)
+    roi = (two.labels == Label.ROI).numpy()
+    assert ndimage.label(roi, structure=np.ones((3, 3, 3)))[1] == 1  # they touch
+    assert int(label_fruits(roi).max()) == 2
+    one = voxelize([(trimesh.creation.icosphere(3, radius=0.04), Label.ROI)], 0.01, fill=True)
+    assert int(label_fruits((one.labels == Label.ROI).numpy()).max()) == 1
+    # Hollow shells (as in binvox fruit files) split just the same.
+    shells = voxelize([(s, Label.ROI) for s in spheres], 0.01, fill=False)
+    assert int(label_fruits((shells.labels == Label.ROI).numpy()).max()) == 2
+
+
+def test_flips_and_swap_are_exact_mirrors(plant: PlantTemplate) -> None:
+    for t in (plant.flipped(x=True), plant.flipped(y=True), plant.flipped(x=True, y=True), plant.swapped()):
+        assert t.count(Label.OCCUPIED) == plant.count(Label.OCCUPIED)
+        assert t.count(Label.ROI) == plant.count(Label.ROI)
+        assert t.num_fruits == plant.num_fruits
+        _assert_fruits_match_cells(t)
+    fx = plant.flipped(x=True)
+    assert fx.box_min[0] == pytest.approx(-plant.box_max[0])
+    assert torch.equal(fx.flipped(x=True).grid.labels, plant.grid.labels)
+    sw = plant.swapped()
+    assert sw.shape == (plant.shape[1], plant.shape[0], plant.shape[2])
+    assert torch.equal(sw.grid.labels, plant.grid.labels.permute(1, 0, 2))
+
+
+def test_quarter_turn_yaw_is_exact(plant: PlantTemplate) -> None:
+    quarter = plant.yawed(math.pi / 2)
+    assert quarter.count(Label.OCCUPIED) == plant.count(Label.OCCUPIED)
+    # Rotating +90 deg maps (x, y) to (-y, x): the box corners follow.
+    assert quarter.box_min[0] == pytest.approx(-plant.box_max[1])
+    assert quarter.box_min[1] == pytest.approx(plant.box_min[0])
+    back = quarter.yawed(-math.pi / 2)
+    assert torch.equal(back.grid.labels, plant.grid.labels)
+
+
+def test_yaw_keeps_fruits_and_ground(plant: PlantTemplate) -> None:
+    for angle in (0.3, 1.0, 2.5, -0.7):
+        t = plant.yawed(angle)
+        assert t.num_fruits == plant.num_fruits
+        assert t.shape[2] == plant.shape[2] and t.box_min[2] == 0.0
+        _assert_fruits_match_cells(t)
+        # Re-quantizing may thicken but never loses solid cells' worth of plant.
+        assert t.count(Label.OCCUPIED) >= 0.9 * plant.count(Label.OCCUPIED)
+        centre = np.mean([f.centre for f in t.fruits], axis=0)
+        c, s = math.cos(angle), math.sin(angle)
+        expected = np.mean(
+            [(c * f.centre[0] - s * f.centre[1], s * f.centre[0] + c * f.centre[1]) for f in plant.fruits], 0
+        )
+        assert centre[:2] == pytest.approx(expected, abs=RES)
+
+
+@pytest.mark.parametrize("angle", [0.1, 0.4, math.pi / 4, 1.2, 2.0, 3.0])
+def test_yaw_keeps_thin_surfaces_closed(angle: float) -> None:
+    """A hollow one-cell-thick shell still encloses its inside after rotation: no leaks."""
+    shell = trimesh.creation.box(extents=(0.2, 0.14, 0.1)).apply_translation((0.003, 0.001, 0.06))
+    grid = voxelize([(shell, Label.OCCUPIED)], 0.01, fill=False)
+    t = PlantTemplate.from_labels("shell", grid.labels, 0.01)
+
+    def enclosed_regions(template: PlantTemplate) -> int:
+        free = np.pad(template.grid.labels.numpy(), 1, constant_values=int(Label.FREE)) == Label.FREE
+        return ndimage.label(free)[1]  # face-connected: the walk a ray of cells could take
+
+    assert enclosed_regions(t) == 2
+    assert enclosed_regions(t.yawed(angle)) >= 2
+
+
+def test_load_plant_binvox_with_scale_and_fruit_file(tmp_path) -> None:
+    labels = _toy_labels()
+    plant_only = torch.where(labels == Label.ROI, int(Label.FREE), labels).to(torch.uint8)
+    # Plant in "decimetres" (10 cm voxels), fruits in the same frame and units.
+    geometry = GridGeometry((-0.4, -0.3, 0.0), 1.0, labels.shape)
+    write_binvox(tmp_path / "p.binvox", LabelGrid(plant_only, geometry))
+    write_binvox(tmp_path / "f.binvox", LabelGrid(labels, geometry), labels=(Label.ROI,))
+    t = load_plant(tmp_path / "p.binvox", tmp_path / "f.binvox", scale=0.1, resolution=0.1, samples=1)
+    assert t.shape == (6, 4, 7)
+    assert t.count(Label.ROI) == 16 and t.num_fruits == 2
+    assert t.name == "p"
+    assert t.box_min[2] == 0.0
+
+
+def test_load_plant_mesh_to_target_height(tmp_path) -> None:
+    # In centimetres, off the lattice (a mesh keeps its placement: its box may take one more cell).
+    stem = trimesh.creation.box(extents=(2.0, 2.0, 60.0)).apply_translation((10.3, 5.3, 30.3))
+    fruit = trimesh.creation.icosphere(2, radius=3.0).apply_translation((15.3, 5.3, 40.3))
+    scene = trimesh.Scene()
+    scene.add_geometry(stem, geom_name="stem")
+    scene.add_geometry(fruit, geom_name="fruit_1")
+    path = tmp_path / "plant.glb"
+    scene.export(path)
+    t = load_plant(path, target_height=0.6, resolution=0.02, part_labels={"fruit": Label.ROI}, fill=True)
+    assert 0.6 - 1e-9 <= t.height <= 0.6 + 2 * 0.02 + 1e-9
+    assert t.num_fruits == 1
+    assert max(t.fruits[0].size) == pytest.approx(0.06, abs=0.04)
+    assert abs(t.box_min[0] + t.box_max[0]) <= 0.02 + 1e-9  # centred in x
+
+
+def test_load_plant_rejects_scale_and_height_together(tmp_path) -> None:
+    with pytest.raises(ValueError, match="target_height or scale"):
+        load_plant(tmp_path / "p.binvox", target_height=0.8, scale=0.01)
+
+
+def test_read_fruit_boxes_rejects_malformed_yaml(tmp_path) -> None:
+    bad = tmp_path / "rois.yaml"
+    bad.write_text("- {min: [0, 0], max: [1, 1, 1]}\n")
+    with pytest.raises(ValueError, match=r"rois\.yaml"):
+        read_fruit_boxes(bad)
+
+
+# -- the reference plant ----------------------------------------------------------------
+
+# The reference's numbers for VG07_6 at 1 cm and 0.85 m (REFERENCE.md): a 48 x 63 x 85 grid,
+# about 11,300 occupied and 1,970 ROI cells, 7 fruits. The reference voxelized the meshes its
+# own way; resampling the binvox files lands within a few per cent: tolerances below.
+SHAPE_TOL = 1  # cells per axis
+COUNT_TOL = 0.10  # relative, occupied and ROI counts
+BOX_TOL = 0.02  # metres, each face of a fruit box against the yaml's
+
+
+@pytest.fixture(scope="module")
+def vg07_6_template(vg07_6) -> PlantTemplate:
+    return load_vg07_6(vg07_6, resolution=0.01, target_height=0.85)
+
+
+def test_vg07_6_matches_the_reference_numbers(vg07_6_template: PlantTemplate) -> None:
+    t = vg07_6_template
+    assert all(abs(a - b) <= SHAPE_TOL for a, b in zip(t.shape, (48, 63, 85), strict=True)), t.shape
+    assert t.count(Label.OCCUPIED) == pytest.approx(11_300, rel=COUNT_TOL)
+    assert t.count(Label.ROI) == pytest.approx(1_970, rel=COUNT_TOL)
+    assert t.num_fruits == 7
+    assert t.height == pytest.approx(0.85, abs=0.01)
+
+
+def test_vg07_6_fruits_match_the_yaml_boxes(vg07_6, vg07_6_template: PlantTemplate) -> None:
+    """The fruit binvox is in metres, the plant's in inches, about one origin (fruit_scale)."""
+    t = vg07_6_template
+    boxes = read_fruit_boxes(vg07_6 / "VG07_6_rois.yaml")
+    assert len(boxes) == 7
+    matched = set()
+    for lo, hi in boxes:
+        tlo, thi = (np.array(p) for p in t.source_frame.fruit_to_template([lo, hi]))
+        centre = (tlo + thi) / 2
+        k = int(np.argmin([np.linalg.norm(np.array(f.centre) - centre) for f in t.fruits]))
+        matched.add(k)
+        f = t.fruits[k]
+        assert np.abs(np.array(f.box_min) - tlo).max() <= BOX_TOL
+        assert np.abs(np.array(f.box_max) - thi).max() <= BOX_TOL
+    assert len(matched) == 7  # one fruit per box
+
+
+def test_vg07_6_alignment_constant_is_inches(vg07_6) -> None:
+    assert pytest.approx(1 / 0.0254) == VG07_6_FRUIT_SCALE
+    # At the files' own scale (inches to metres) the plant is about 0.82 m tall.
+    t = load_plant(vg07_6 / "VG07_6.binvox", scale=0.0254, resolution=0.02)
+    assert t.height == pytest.approx(0.824, abs=0.02)

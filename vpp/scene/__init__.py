@@ -1,0 +1,47 @@
+"""Scenes: procedural and loaded plants, and random layouts of them -> ground-truth worlds.
+
+- :mod:`vpp.scene.templates`: :class:`PlantTemplate` (one plant, its own frame) and plants
+  loaded from binvox or mesh files (:func:`load_plant`, :func:`load_vg07_6`).
+- :mod:`vpp.scene.plants`: procedural pepper-like plants (:class:`PlantParams`, presets).
+- :mod:`vpp.scene.layout`: :func:`make_scene` places plants in a world -> :class:`Scene`.
+
+>>> from vpp.scene import SceneConfig, make_scene
+>>> scene = make_scene(SceneConfig(world_size=(3.0, 3.0, 1.0), resolution=0.05, num_plants=2), seed=0)
+>>> len(scene.plants)
+2
+"""
+
+from vpp.scene.layout import PlacedPlant, PlantSource, Scene, SceneConfig, make_scene
+from vpp.scene.plants import PRESETS, PlantParams, cached_plant, generate_plant
+from vpp.scene.templates import (
+    VG07_6_FRUIT_SCALE,
+    Fruit,
+    PlantTemplate,
+    SourceFrame,
+    fruit_stats,
+    label_fruits,
+    load_plant,
+    load_vg07_6,
+    read_fruit_boxes,
+)
+
+__all__ = [
+    "PRESETS",
+    "VG07_6_FRUIT_SCALE",
+    "Fruit",
+    "PlacedPlant",
+    "PlantParams",
+    "PlantSource",
+    "PlantTemplate",
+    "Scene",
+    "SceneConfig",
+    "SourceFrame",
+    "cached_plant",
+    "fruit_stats",
+    "generate_plant",
+    "label_fruits",
+    "load_plant",
+    "load_vg07_6",
+    "make_scene",
+    "read_fruit_boxes",
+]

@@ -1,0 +1,356 @@
+"""Scene assembly: plants placed at random on the ground of a voxel world -> ground truth.
+
+:func:`make_scene` draws ``num_plants`` plants from the configured sources (preset names,
+:class:`~vpp.scene.plants.PlantParams` or ready :class:`~vpp.scene.templates.PlantTemplate`
+objects, with weights), transforms each at random as the reference does (swap x/y, flip
+x, flip y; optionally a yaw rotation), and places them by random sequential placement:
+each plant goes to a uniformly drawn position among all cell positions that keep it
+``wall_margin`` from the walls and ``min_spacing`` from every plant placed before (the
+distance between the two boxes' footprints, so corner to corner for diagonal
+neighbours). A layout that jams is started again, at most ``max_attempts`` times; a
+config that never fits raises :class:`ValueError` naming its values.
+
+Procedural plants come from a cache (:func:`~vpp.scene.plants.cached_plant`): each
+source has ``plant_variants`` seeds, generated on first use, so assembling a scene costs
+only the placement and the stamping (slice assignment into the world tensor).
+
+>>> scene = make_scene(SceneConfig(world_size=(3.0, 3.0, 1.0), resolution=0.05, num_plants=2), seed=0)
+>>> len(scene.plants), scene.ground_truth.geometry.shape
+(2, (60, 60, 20))
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import torch
+
+from vpp.scene.plants import PlantParams, cached_plant
+from vpp.scene.templates import Fruit, PlantTemplate
+from vpp.world.grid import GridGeometry, LabelGrid
+from vpp.world.labels import Label
+
+__all__ = ["PlacedPlant", "PlantSource", "Scene", "SceneConfig", "make_scene"]
+
+#: Where a scene's plants come from: a preset name, procedural parameters, or a template.
+PlantSource = str | PlantParams | PlantTemplate
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """How to build a scene. Metres and plain values only.
+
+    Attributes:
+        world_size: extent of the world along x, y, z; the grid's origin is ``(0, 0, 0)``.
+        resolution: cell edge in metres.
+        num_plants: plants per scene (the paper studies 2 to 8 in the default world).
+        min_spacing: least distance between two plants' boxes (footprints, in x/y).
+        wall_margin: least distance between a plant's box and the world's side walls.
+        random_flip: mirror each plant in x and in y, each with probability 1/2.
+        random_swap: exchange each plant's x and y axes with probability 1/2.
+        random_yaw: rotate each plant about z by a uniform angle (re-sampled cells).
+        plants: the plant sources drawn from.
+        plant_weights: relative probability of each source (uniform by default).
+        plant_variants: seeds per procedural source (``params.seed + 0 .. plant_variants - 1``).
+        max_attempts: layouts tried before a config is declared impossible.
+
+    >>> SceneConfig(num_plants=8).num_plants
+    8
+    """
+
+    world_size: tuple[float, float, float] = (4.0, 4.0, 1.5)
+    resolution: float = 0.01
+    num_plants: int = 4
+    min_spacing: float = 0.5
+    wall_margin: float = 0.3
+    random_flip: bool = True
+    random_swap: bool = True
+    random_yaw: bool = False
+    plants: tuple[PlantSource, ...] = ("default",)
+    plant_weights: tuple[float, ...] | None = None
+    plant_variants: int = 8
+    max_attempts: int = 100
+
+    def __post_init__(self) -> None:
+        # Accept lists (from a notebook or a config file) but store tuples.
+        object.__setattr__(self, "world_size", tuple(float(v) for v in self.world_size))
+        plants = (self.plants,) if isinstance(self.plants, str | PlantParams | PlantTemplate) else tuple(self.plants)
+        object.__setattr__(self, "plants", plants)
+        if self.plant_weights is not None:
+            object.__setattr__(self, "plant_weights", tuple(float(w) for w in self.plant_weights))
+        if len(self.world_size) != 3 or not all(math.isfinite(v) and v > 0 for v in self.world_size):
+            raise ValueError(f"SceneConfig.world_size must be 3 positive lengths in metres, got {self.world_size!r}")
+        if not (math.isfinite(self.resolution) and self.resolution > 0):
+            raise ValueError(f"SceneConfig.resolution must be a positive number of metres, got {self.resolution!r}")
+        if self.num_plants < 1:
+            raise ValueError(f"SceneConfig.num_plants must be at least 1, got {self.num_plants!r}")
+        if not (self.min_spacing >= 0 and self.wall_margin >= 0):
+            raise ValueError(
+                f"SceneConfig.min_spacing and wall_margin must be >= 0, got {self.min_spacing!r}, {self.wall_margin!r}"
+            )
+        if not plants:
+            raise ValueError("SceneConfig.plants must name at least one plant source")
+        for source in plants:
+            if isinstance(source, str):
+                PlantParams.preset(source)  # an unknown name fails here, not mid-episode
+            elif not isinstance(source, PlantParams | PlantTemplate):
+                raise ValueError(
+                    f"SceneConfig.plants entries must be preset names, PlantParams or PlantTemplates, got {source!r}"
+                )
+        _check_weights(self.plant_weights, len(plants))
+        if self.plant_variants < 1 or self.max_attempts < 1:
+            raise ValueError(
+                f"SceneConfig.plant_variants and max_attempts must be >= 1, "
+                f"got {self.plant_variants!r}, {self.max_attempts!r}"
+            )
+
+
+@dataclass(frozen=True)
+class PlacedPlant:
+    """One plant of a scene, in world metres.
+
+    Attributes:
+        name: the template's name.
+        position: world position of the plant's base centre (its template's frame origin).
+        swap_xy, flip_x, flip_y, yaw: the transform applied to the template, in this order
+            (swap, then the flips, then the yaw rotation in radians about the base centre).
+        box_min, box_max: the plant's box: a collision box for the camera, holding every
+            non-free cell of the plant.
+        template: the transformed template as stamped (its frame is translated by ``position``).
+    """
+
+    name: str
+    position: tuple[float, float, float]
+    swap_xy: bool
+    flip_x: bool
+    flip_y: bool
+    yaw: float
+    box_min: tuple[float, float, float]
+    box_max: tuple[float, float, float]
+    template: PlantTemplate = field(repr=False, compare=False)
+
+
+@dataclass
+class Scene:
+    """A ground-truth world and what is in it.
+
+    Attributes:
+        ground_truth: the world grid (origin ``(0, 0, 0)``): ``FREE`` except the plants.
+        plants: the placed plants, in placement order.
+        fruits: every fruit, in world metres, with ``plant`` its index in ``plants``.
+        seed: the seed the scene was made with.
+    """
+
+    ground_truth: LabelGrid
+    plants: list[PlacedPlant]
+    fruits: list[Fruit]
+    seed: int
+
+    @property
+    def collision_boxes(self) -> torch.Tensor:
+        """The plants' boxes as a float64 tensor ``(P, 2, 3)``: ``[:, 0]`` min, ``[:, 1]`` max corners."""
+        return torch.tensor([[p.box_min, p.box_max] for p in self.plants], dtype=torch.float64).reshape(-1, 2, 3)
+
+
+def make_scene(config: SceneConfig, seed: int, templates: Sequence[PlantTemplate] | None = None) -> Scene:
+    """Build one random scene; the same config and seed give the same scene, cell for cell.
+
+    Args:
+        config: world size, plant count, spacing and plant sources.
+        seed: seeds the ``torch.Generator`` behind every random choice.
+        templates: if given, the plants are drawn from these, uniformly, instead of
+            ``config.plants`` and ``config.plant_weights`` (to weight templates, put them
+            in ``config.plants``).
+
+    Raises:
+        ValueError: when the plants cannot be placed (too many, too big, too much spacing).
+
+    >>> cfg = SceneConfig(world_size=(2.0, 2.0, 1.0), resolution=0.05, num_plants=1)
+    >>> a, b = make_scene(cfg, seed=5), make_scene(cfg, seed=5)
+    >>> bool((a.ground_truth.labels == b.ground_truth.labels).all())
+    True
+    """
+    sources: tuple[PlantSource, ...] = tuple(templates) if templates is not None else config.plants
+    if not sources:
+        raise ValueError("make_scene: templates is empty; pass at least one template or None")
+    weights = config.plant_weights if templates is None else None
+    geometry = GridGeometry.from_bounds((0.0, 0.0, 0.0), config.world_size, config.resolution)
+    generator = torch.Generator().manual_seed(int(seed))
+    probabilities = torch.tensor(weights if weights is not None else [1.0] * len(sources), dtype=torch.float64)
+    draw = _Drawer(config, sources, probabilities, generator)
+
+    for _attempt in range(config.max_attempts):
+        placed = _try_layout(config, geometry, draw)
+        if placed is not None:
+            return _assemble(geometry, placed, int(seed))
+    raise ValueError(
+        f"make_scene: could not place num_plants={config.num_plants} plants in world_size={config.world_size} m "
+        f"with min_spacing={config.min_spacing} m and wall_margin={config.wall_margin} m "
+        f"(largest plant footprint {draw.largest_footprint()} m) in max_attempts={config.max_attempts} "
+        f"attempts; use fewer plants, less spacing or margin, or a larger world"
+    )
+
+
+# -- internals --------------------------------------------------------------------------
+
+
+@dataclass
+class _Draw:
+    template: PlantTemplate
+    swap_xy: bool
+    flip_x: bool
+    flip_y: bool
+    yaw: float
+
+
+class _Drawer:
+    """Draws transformed plants from the sources with one generator, in a fixed order."""
+
+    def __init__(
+        self,
+        config: SceneConfig,
+        sources: tuple[PlantSource, ...],
+        probabilities: torch.Tensor,
+        generator: torch.Generator,
+    ) -> None:
+        self.config = config
+        self.sources = sources
+        self.probabilities = probabilities
+        self.generator = generator
+        self.footprints: list[tuple[float, float]] = []
+
+    def __call__(self) -> _Draw:
+        g = self.generator
+        k = int(torch.multinomial(self.probabilities, 1, generator=g))
+        variant = int(torch.randint(self.config.plant_variants, (1,), generator=g))
+        bits = torch.randint(2, (3,), generator=g).tolist()
+        angle = float(torch.rand((), generator=g, dtype=torch.float64)) * 2 * math.pi
+        template = self._template(self.sources[k], variant)
+        swap = bool(bits[0]) and self.config.random_swap
+        flip_x = bool(bits[1]) and self.config.random_flip
+        flip_y = bool(bits[2]) and self.config.random_flip
+        yaw = angle if self.config.random_yaw else 0.0
+        if swap:
+            template = template.swapped()
+        template = template.flipped(x=flip_x, y=flip_y)
+        if yaw:
+            template = template.yawed(yaw)
+        self.footprints.append(template.size[:2])
+        return _Draw(template, swap, flip_x, flip_y, yaw)
+
+    def _template(self, source: PlantSource, variant: int) -> PlantTemplate:
+        resolution = self.config.resolution
+        if isinstance(source, PlantTemplate):
+            if not math.isclose(source.resolution, resolution, rel_tol=1e-9):
+                raise ValueError(
+                    f"make_scene: template {source.name!r} has resolution {source.resolution} m, "
+                    f"the scene {resolution} m; load or generate it at the scene's resolution"
+                )
+            return source
+        params = PlantParams.preset(source) if isinstance(source, str) else source
+        return cached_plant(params, params.seed + variant, resolution)
+
+    def largest_footprint(self) -> tuple[float, float]:
+        if not self.footprints:
+            return (0.0, 0.0)
+        largest = max(self.footprints, key=lambda f: f[0] * f[1])
+        return (round(largest[0], 3), round(largest[1], 3))
+
+
+def _try_layout(
+    config: SceneConfig, geometry: GridGeometry, draw: _Drawer
+) -> list[tuple[_Draw, tuple[int, int]]] | None:
+    """One random sequential placement; ``None`` when it jams."""
+    nx, ny, nz = geometry.shape
+    res = geometry.resolution
+    # Margins and spacing in cells; a hair of slack so 0.3 m at 1 cm is 30 cells, not 31.
+    margin = math.ceil(config.wall_margin / res - 1e-6)
+    spacing = max(config.min_spacing / res - 1e-6, 0.0)
+    draws = [draw() for _ in range(config.num_plants)]
+    for d in draws:
+        w, dp, h = d.template.shape
+        if h > nz or w > nx - 2 * margin or dp > ny - 2 * margin:
+            raise ValueError(
+                f"make_scene: plant {d.template.name!r} of size {tuple(round(v, 3) for v in d.template.size)} m "
+                f"does not fit world_size={config.world_size} m with wall_margin={config.wall_margin} m"
+            )
+    # Necessary condition: the footprints grown by spacing/2 are disjoint inside the usable floor.
+    need = sum(w * d + (w + d) * spacing + math.pi * spacing**2 / 4 for w, d, _ in (x.template.shape for x in draws))
+    if need > (nx - 2 * margin + spacing) * (ny - 2 * margin + spacing):
+        return None
+    # Largest first: big plants find room before the floor fills up (fewer jammed layouts).
+    draws.sort(key=lambda x: -x.template.shape[0] * x.template.shape[1])
+    placed: list[tuple[_Draw, tuple[int, int]]] = []
+    for d in draws:
+        w, dp, _ = d.template.shape
+        xs = torch.arange(margin, nx - margin - w + 1)
+        ys = torch.arange(margin, ny - margin - dp + 1)
+        valid = torch.ones(len(xs), len(ys), dtype=torch.bool)
+        for other, (ox, oy) in placed:
+            ow, od, _ = other.template.shape
+            # Signed separation along each axis (negative: the intervals overlap).
+            sx = torch.maximum(ox - (xs + w), xs - (ox + ow)).to(torch.float64)[:, None]
+            sy = torch.maximum(oy - (ys + dp), ys - (oy + od)).to(torch.float64)[None, :]
+            gap2 = sx.clamp(min=0) ** 2 + sy.clamp(min=0) ** 2
+            valid &= (gap2 >= spacing**2) & ~((sx < 0) & (sy < 0))
+        choices = torch.nonzero(valid)
+        if len(choices) == 0:
+            return None
+        i, j = choices[int(torch.randint(len(choices), (1,), generator=draw.generator))].tolist()
+        placed.append((d, (int(xs[i]), int(ys[j]))))
+    return placed
+
+
+def _assemble(geometry: GridGeometry, placed: list[tuple[_Draw, tuple[int, int]]], seed: int) -> Scene:
+    """Stamp the placed plants into a free world and collect plants and fruits in world metres."""
+    labels = torch.full(geometry.shape, int(Label.FREE), dtype=torch.uint8)
+    res = geometry.resolution
+    plants: list[PlacedPlant] = []
+    fruits: list[Fruit] = []
+    for index, (d, (x0, y0)) in enumerate(placed):
+        t = d.template
+        w, dp, h = t.shape
+        # Boxes never overlap, so whole blocks can be assigned (their free cells are free anyway).
+        labels[x0 : x0 + w, y0 : y0 + dp, 0:h] = t.grid.labels
+        box_min = (x0 * res, y0 * res, 0.0)
+        box_max = ((x0 + w) * res, (y0 + dp) * res, h * res)
+        shift = tuple(b - o for b, o in zip(box_min, t.box_min, strict=True))
+        plants.append(
+            PlacedPlant(
+                name=t.name,
+                position=(shift[0], shift[1], 0.0),
+                swap_xy=d.swap_xy,
+                flip_x=d.flip_x,
+                flip_y=d.flip_y,
+                yaw=d.yaw,
+                box_min=box_min,
+                box_max=box_max,
+                template=t,
+            )
+        )
+        for f in t.fruits:
+            fruits.append(
+                Fruit(
+                    centre=_shifted(f.centre, shift),
+                    box_min=_shifted(f.box_min, shift),
+                    box_max=_shifted(f.box_max, shift),
+                    num_cells=f.num_cells,
+                    plant=index,
+                )
+            )
+    return Scene(ground_truth=LabelGrid(labels, geometry), plants=plants, fruits=fruits, seed=seed)
+
+
+def _shifted(point: tuple[float, float, float], shift: tuple[float, ...]) -> tuple[float, float, float]:
+    return (point[0] + shift[0], point[1] + shift[1], point[2] + shift[2])
+
+
+def _check_weights(weights: Sequence[float] | None, count: int) -> None:
+    if weights is None:
+        return
+    if len(weights) != count:
+        raise ValueError(f"plant_weights has {len(weights)} entries for {count} plant sources")
+    if any(not (math.isfinite(w) and w >= 0) for w in weights) or sum(weights) <= 0:
+        raise ValueError(f"plant_weights must be non-negative with a positive sum, got {tuple(weights)!r}")
