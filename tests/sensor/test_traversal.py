@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -126,8 +127,9 @@ def test_axis_parallel_and_outside_rays():
     shape=grids,
     solid=st.sampled_from([0.0, 0.02, 0.2]),
     res=st.sampled_from([0.01, 0.1]),
+    atomic=st.booleans(),
 )
-def test_kernel_equals_reference(seed, shape, solid, res):
+def test_kernel_equals_reference(seed, shape, solid, res, atomic):
     gen = torch.Generator().manual_seed(seed)
     geometry = GridGeometry((0.3, -0.2, 0.1), res, shape)
     batch, rays = 3, 17
@@ -135,7 +137,7 @@ def test_kernel_equals_reference(seed, shape, solid, res):
     origins, dirs = random_rays(gen, geometry, batch, rays, inside=bool(seed % 2))
     length = float(torch.rand(1, generator=gen)) * 2 * max(geometry.size)
     world = pack_labels(labels)
-    cast = cast_rays(world, geometry, origins, dirs, length, mark=True)
+    cast = cast_rays(world, geometry, origins, dirs, length, mark=True, atomic=atomic)
     ref = traverse(geometry, origins.unsqueeze(1), dirs, length, stop=labels >= Label.OCCUPIED)
     ref_label = torch.where(ref.hit_flat >= 0, labels.reshape(batch, -1).gather(1, ref.hit_flat.clamp(min=0)), 0)
     assert torch.equal(cast.label, ref_label.to(torch.uint8))
@@ -149,17 +151,18 @@ def test_kernel_equals_reference(seed, shape, solid, res):
         assert cast.new_counts[b].tolist() == expected.tolist()
 
 
-def test_kernel_counts_each_cell_once_and_marks_nothing_twice():
+@pytest.mark.parametrize("atomic", [False, True])
+def test_kernel_counts_each_cell_once_and_marks_nothing_twice(atomic):
     geometry = GridGeometry((0.0, 0.0, 0.0), 0.05, (20, 20, 10))
     labels = torch.full((1, 20, 20, 10), int(Label.FREE), dtype=torch.uint8)
     world = pack_labels(labels)
     origin = torch.tensor([[0.5, 0.5, 0.25]])
     dirs = torch.tensor([[1.0, 0.3, 0.1]]).expand(1, 50, 3)  # 50 copies of one ray
     dirs = dirs / dirs.norm(dim=-1, keepdim=True)
-    first = cast_rays(world, geometry, origin, dirs, 2.0, mark=True)
+    first = cast_rays(world, geometry, origin, dirs, 2.0, mark=True, atomic=atomic)
     single = traverse(geometry, origin.unsqueeze(1), dirs[:, :1], 2.0)
     assert int(first.new_counts.sum()) == single.flat.numel()
-    again = cast_rays(world, geometry, origin, dirs, 2.0, mark=True)
+    again = cast_rays(world, geometry, origin, dirs, 2.0, mark=True, atomic=atomic)
     assert int(again.new_counts.sum()) == 0
 
 

@@ -62,6 +62,7 @@ def _cast_kernel(
     ny: int,
     nz: int,
     mark: int,
+    atomic: int,
     out_t: wp.array2d(dtype=wp.float64),
     out_label: wp.array2d(dtype=wp.int32),
     counts: wp.array2d(dtype=wp.int32),
@@ -135,41 +136,66 @@ def _cast_kernel(
         tdz = wp.abs(wp.float64(1.0) / dz)
 
     t = t0
+    # Per-ray tallies of newly known cells, added to the environment's counts once at the
+    # end: one atomic per ray and label instead of one per cell.
+    new_free = wp.int32(0)
+    new_occupied = wp.int32(0)
+    new_roi = wp.int32(0)
     while True:
         flat = (ix * ny + iy) * nz + iz
         word = flat >> 2
         shift = (flat & 3) * 8
-        value = (world[g, word] >> shift) & 255
+        packed = world[g, word]
+        value = (packed >> shift) & 255
         label = value & LABEL_MASK
         if mark != 0 and value < KNOWN_BIT:
-            old = wp.atomic_or(world, g, word, KNOWN_BIT << shift)
-            if ((old >> shift) & KNOWN_BIT) == 0:
-                wp.atomic_add(counts, b, label, 1)
+            fresh = wp.int32(1)
+            if atomic != 0:
+                # Other threads may mark the same word: the returned old flag says who won.
+                old = wp.atomic_or(world, g, word, KNOWN_BIT << shift)
+                if ((old >> shift) & KNOWN_BIT) != 0:
+                    fresh = 0
+            else:
+                # One thread per environment (the CPU path): a plain read-modify-write.
+                world[g, word] = packed | (KNOWN_BIT << shift)
+            if fresh != 0:
+                if label == 1:
+                    new_free += 1
+                elif label == 2:
+                    new_occupied += 1
+                else:
+                    new_roi += 1
         if label >= 2:
             out_t[b, r] = t
             out_label[b, r] = label
-            return
+            break
         # Step to the next cell across the nearest boundary (lowest axis on ties).
         if tnx <= tny and tnx <= tnz:
             t = tnx
             ix += sx
             tnx += tdx
             if ix < 0 or ix >= nx:
-                return
+                break
         elif tny <= tnz:
             t = tny
             iy += sy
             tny += tdy
             if iy < 0 or iy >= ny:
-                return
+                break
         else:
             t = tnz
             iz += sz
             tnz += tdz
             if iz < 0 or iz >= nz:
-                return
+                break
         if not (t < t1):
-            return
+            break
+    if new_free > 0:
+        wp.atomic_add(counts, b, 1, new_free)
+    if new_occupied > 0:
+        wp.atomic_add(counts, b, 2, new_occupied)
+    if new_roi > 0:
+        wp.atomic_add(counts, b, 3, new_roi)
 
 
 @dataclass
@@ -210,6 +236,7 @@ def cast_rays(
     start: torch.Tensor | None = None,
     world_index: torch.Tensor | None = None,
     mark: bool = False,
+    atomic: bool | None = None,
 ) -> CastResult:
     """Cast ``R`` rays from each of ``B`` origins through packed worlds.
 
@@ -224,6 +251,9 @@ def cast_rays(
             before it are neither tested nor marked (e.g. empty space before a region).
         world_index: ``(B,)`` which world each environment reads (default ``arange(B)``).
         mark: set the known flag of every visited cell and count the new ones.
+        atomic: mark with atomic OR (rays of one environment in parallel threads, as on
+            CUDA) or with plain stores (one thread per environment, as on the CPU).
+            Default: atomic on CUDA only. Forcing it on the CPU tests the CUDA logic.
 
     Returns:
         A :class:`CastResult`.
@@ -253,6 +283,7 @@ def cast_rays(
     out_label = torch.empty(B, R, dtype=torch.int32, device=device)
     counts = torch.zeros(B, 4, dtype=torch.int32, device=device)
     words = world.view(torch.int32)
+    use_atomics = int(device.type == "cuda" if atomic is None else atomic)
     nx, ny, nz = geometry.shape
 
     def launch(lo: int, hi: int, stream: wp.Stream | None = None) -> None:
@@ -270,6 +301,7 @@ def cast_rays(
                 ny,
                 nz,
                 int(mark),
+                use_atomics,
                 wp.from_torch(out_t[lo:hi]),
                 wp.from_torch(out_label[lo:hi]),
                 wp.from_torch(counts[lo:hi]),
