@@ -88,6 +88,14 @@ def start_poses(boxes, upper, gen):
     return pos, ypr
 
 
+def _warm_up() -> None:
+    """Load the kernel once, so its one-off memory is not charged to the first configuration."""
+    tiny = make_scene(SceneConfig(world_size=(1.0, 1.0, 1.0), resolution=0.05, num_plants=1, wall_margin=0.05), 0)
+    belief = BeliefMap(tiny.ground_truth.geometry, batch_size=1)
+    belief.reset(tiny.ground_truth.labels)
+    DepthCamera(PinholeCamera(width=4, height=3)).scan(belief, torch.full((1, 3), 0.1), torch.zeros(1, 3))
+
+
 def run(device: str, batch: int, steps: int, scenes: list) -> dict:
     gen = torch.Generator().manual_seed(0)
     geometry = scenes[0].ground_truth.geometry
@@ -139,6 +147,7 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=4, help="distinct scenes, tiled over the batch")
     args = parser.parse_args()
     scenes = [make_scene(SceneConfig(), seed=s) for s in range(args.scenes)]
+    _warm_up()
     for batch in args.batches:
         print(json.dumps(run("cpu", batch, args.steps, scenes)), flush=True)
     if torch.cuda.is_available():
