@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from vpp.world.grid import GridGeometry, LabelGrid
-from vpp.world.io.errors import FileFormatError, atomic_write, read_bytes
+from vpp.world.io.errors import FileFormatError, atomic_write, header_lines, read_bytes
 from vpp.world.labels import Label
 
 __all__ = ["read_binvox", "write_binvox"]
@@ -126,19 +126,10 @@ def _read_header(path: str | os.PathLike[str], data: bytes) -> tuple[int, tuple[
         raise FileFormatError(path, f"not a binvox v1 file: first line {shown!r}, expected {MAGIC!r}")
     pos = first_end + 1
     fields: dict[str, list[str]] = {}
-    while True:
-        end = data.find(b"\n", pos)
-        if end < 0:
-            raise FileFormatError(path, "header has no 'data' line")
-        try:
-            line = data[pos:end].decode("ascii").strip()
-        except UnicodeDecodeError:
-            raise FileFormatError(path, f"non-ASCII bytes in header line {data[pos:end][:80]!r}") from None
-        pos = end + 1
-        if not line:
-            continue
+    for line, after in header_lines(path, data, pos):
         key, *values = line.split()
         if key == "data":
+            pos = after
             break
         if key not in _KEYS:
             raise FileFormatError(path, f"unknown header line {line[:80]!r}")

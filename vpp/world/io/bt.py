@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from vpp.world.grid import GridGeometry, LabelGrid
-from vpp.world.io.errors import FileFormatError, atomic_write, read_bytes
+from vpp.world.io.errors import FileFormatError, atomic_write, header_lines, read_bytes
 from vpp.world.labels import Label
 
 __all__ = ["read_bt", "write_bt"]
@@ -165,19 +165,12 @@ def _read_header(path: str | os.PathLike[str], data: bytes) -> tuple[float, int,
         raise FileFormatError(path, f"not an OctoMap binary file: first line {shown!r}, expected {MAGIC!r}")
     pos = first_end + 1 if first_end >= 0 else len(data)
     fields: dict[str, str] = {}
-    while True:
-        end = data.find(b"\n", pos)
-        if end < 0:
-            raise FileFormatError(path, "header has no 'data' line")
-        try:
-            line = data[pos:end].decode("ascii").strip()
-        except UnicodeDecodeError:
-            raise FileFormatError(path, f"non-ASCII bytes in header line {data[pos:end][:80]!r}") from None
-        pos = end + 1
-        if not line or line.startswith("#"):
+    for line, after in header_lines(path, data, pos):
+        if line.startswith("#"):
             continue
         key, _, value = line.partition(" ")
         if key == "data":
+            pos = after
             break
         if key in ("id", "size", "res"):
             fields[key] = value.strip()

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
@@ -33,6 +33,25 @@ def read_bytes(path: str | os.PathLike[str]) -> bytes:
         raise FileNotFoundError(f"no such file: {path}") from None
     except IsADirectoryError:
         raise FileFormatError(path, "is a directory, not a file") from None
+
+
+def header_lines(path: str | os.PathLike[str], data: bytes, pos: int) -> Iterator[tuple[str, int]]:
+    """The non-empty ASCII text lines of a header from byte ``pos`` on, each with the offset after it.
+
+    The caller stops at its end-of-header keyword; running out of lines first, or a line
+    that is not ASCII, raises :class:`FileFormatError`.
+    """
+    while True:
+        end = data.find(b"\n", pos)
+        if end < 0:
+            raise FileFormatError(path, "header has no 'data' line")
+        try:
+            line = data[pos:end].decode("ascii").strip()
+        except UnicodeDecodeError:
+            raise FileFormatError(path, f"non-ASCII bytes in header line {data[pos:end][:80]!r}") from None
+        pos = end + 1
+        if line:
+            yield line, pos
 
 
 def atomic_write(path: str | os.PathLike[str], write: Callable[[object], None]) -> None:
