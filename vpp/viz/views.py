@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import torch
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure  # the object API: no pyplot state, no display needed
@@ -64,12 +65,12 @@ def plot_demo(
         (axes[0, 1], found_view(truth, belief), ListedColormap(FOUND_COLOURS), 5, "found (dark) and missed (pale)"),
     )
     for ax, image, colours, vmax, title in views:
-        ax.imshow(image.T.cpu(), origin="lower", cmap=colours, vmin=0, vmax=vmax, extent=extent, interpolation="none")
-        pos = positions.cpu()
+        pixels = image.T.cpu().numpy()
+        ax.imshow(pixels, origin="lower", cmap=colours, vmin=0, vmax=vmax, extent=extent, interpolation="none")
+        pos = positions.cpu().numpy()
+        heading = yaws.cpu().numpy()
         ax.plot(pos[:, 0], pos[:, 1], "-", color="#1565c0", lw=1)
-        ax.quiver(
-            pos[:, 0], pos[:, 1], torch.cos(yaws).cpu(), torch.sin(yaws).cpu(), color="#1565c0", width=0.004, scale=25
-        )
+        ax.quiver(pos[:, 0], pos[:, 1], np.cos(heading), np.sin(heading), color="#1565c0", width=0.004, scale=25)
         ax.set_title(title)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
@@ -82,7 +83,7 @@ def plot_demo(
     ax.legend(loc="lower right")
     ax.set_title("coverage per frame")
     ax = axes[1, 1]
-    image = ax.imshow(depth.cpu(), cmap="viridis")
+    image = ax.imshow(depth.cpu().numpy(), cmap="viridis")
     fig.colorbar(image, ax=ax, label="depth [m] (0: no return)")
     ax.set_title("last depth image")
     ax.set_axis_off()
