@@ -4,16 +4,20 @@ One kernel source serves both devices. On CUDA a launch runs one thread per ray;
 CPU Warp runs a launch on one thread, so :func:`cast_rays` splits the environments into
 chunks and launches them from a thread pool (Warp releases the GIL while a CPU kernel
 runs). Chosen over numba by measurement (see ``benchmarks/camera.py`` and the docs'
-performance page): within ~15 % of a numba ``prange`` kernel on 2 CPU cores, and the same
-source runs on CUDA, where numba would need a second kernel.
+performance page): as fast as a numba ``prange`` kernel and within about 20 % of the same
+loop in C (gcc -O3) on 2 CPU cores, and the same source runs on CUDA, where numba would
+need a second kernel.
 
 Storage contract (owned by :class:`vpp.world.belief.BeliefMap`): a world is a
 ``(G, N)`` uint8 tensor, ``N`` a multiple of 4, one byte per cell in C order, whose low two
 bits are the cell's label code and whose bit 7 is the *known* flag. A plain ground-truth
 label grid is a valid world with no cell known. When ``mark`` is set, every cell a ray
 passes or stops in gets its known flag set; a cell whose flag this launch set is counted
-once, under its label, however many rays pass it (an atomic OR on the 32-bit word that
-holds the byte returns the old flag).
+once, under its label, however many rays pass it. On CUDA the rays of one environment run
+in parallel, so the flag is set with an atomic OR on the 32-bit word holding the byte,
+whose returned old value says which ray was first; on the CPU one thread walks all rays of
+an environment and a plain store suffices. The kernel is specialised for both choices
+(``wp.static``), so neither is decided per cell.
 """
 
 from __future__ import annotations
@@ -50,152 +54,159 @@ def _ensure_warp() -> None:
             _initialised = True
 
 
-@wp.kernel
-def _cast_kernel(
-    world: wp.array2d(dtype=wp.int32),
-    world_index: wp.array1d(dtype=wp.int32),
-    origins: wp.array2d(dtype=wp.float64),
-    dirs: wp.array3d(dtype=wp.float64),
-    t_begin: wp.array2d(dtype=wp.float64),
-    t_end: wp.array2d(dtype=wp.float64),
-    nx: int,
-    ny: int,
-    nz: int,
-    mark: int,
-    atomic: int,
-    out_t: wp.array2d(dtype=wp.float64),
-    out_label: wp.array2d(dtype=wp.int32),
-    counts: wp.array2d(dtype=wp.int32),
-):
-    b, r = wp.tid()
-    g = world_index[b]
-    ox = origins[b, 0]
-    oy = origins[b, 1]
-    oz = origins[b, 2]
-    dx = dirs[b, r, 0]
-    dy = dirs[b, r, 1]
-    dz = dirs[b, r, 2]
-    zero = wp.float64(0.0)
-    far = wp.float64(_FAR)
-    out_t[b, r] = far
-    out_label[b, r] = 0
+def _make_cast_kernel(mark: bool, atomic: bool):
+    """The ray-cast kernel, specialised (at compile time) for marking and for atomics.
 
-    # Slab test: the part [t0, t1) of the segment [t_begin, t_end) inside the grid box (cell units).
-    t0 = t_begin[b, r]
-    t1 = t_end[b, r]
-    if dx != zero:
-        ta = (zero - ox) / dx
-        tb = (wp.float64(nx) - ox) / dx
-        t0 = wp.max(t0, wp.min(ta, tb))
-        t1 = wp.min(t1, wp.max(ta, tb))
-    elif ox < zero or ox >= wp.float64(nx):
-        t1 = -wp.float64(1.0)
-    if dy != zero:
-        ta = (zero - oy) / dy
-        tb = (wp.float64(ny) - oy) / dy
-        t0 = wp.max(t0, wp.min(ta, tb))
-        t1 = wp.min(t1, wp.max(ta, tb))
-    elif oy < zero or oy >= wp.float64(ny):
-        t1 = -wp.float64(1.0)
-    if dz != zero:
-        ta = (zero - oz) / dz
-        tb = (wp.float64(nz) - oz) / dz
-        t0 = wp.max(t0, wp.min(ta, tb))
-        t1 = wp.min(t1, wp.max(ta, tb))
-    elif oz < zero or oz >= wp.float64(nz):
-        t1 = -wp.float64(1.0)
-    if not (t0 < t1):
-        return
+    Specialising keeps the inner loop short: the checks for "should I mark" and "must I
+    mark atomically" are not evaluated per cell.
+    """
 
-    ix = wp.clamp(int(wp.floor(ox + t0 * dx)), 0, nx - 1)
-    iy = wp.clamp(int(wp.floor(oy + t0 * dy)), 0, ny - 1)
-    iz = wp.clamp(int(wp.floor(oz + t0 * dz)), 0, nz - 1)
-    sx = 1
-    sy = 1
-    sz = 1
-    tnx = far
-    tny = far
-    tnz = far
-    tdx = far
-    tdy = far
-    tdz = far
-    if dx < zero:
-        sx = -1
-    if dy < zero:
-        sy = -1
-    if dz < zero:
-        sz = -1
-    if dx != zero:
-        tnx = (wp.float64(ix + wp.max(sx, 0)) - ox) / dx
-        tdx = wp.abs(wp.float64(1.0) / dx)
-    if dy != zero:
-        tny = (wp.float64(iy + wp.max(sy, 0)) - oy) / dy
-        tdy = wp.abs(wp.float64(1.0) / dy)
-    if dz != zero:
-        tnz = (wp.float64(iz + wp.max(sz, 0)) - oz) / dz
-        tdz = wp.abs(wp.float64(1.0) / dz)
+    @wp.kernel(module="unique")
+    def cast(
+        words: wp.array2d(dtype=wp.int32),
+        cells: wp.array2d(dtype=wp.uint8),
+        world_index: wp.array1d(dtype=wp.int32),
+        origins: wp.array2d(dtype=wp.float64),
+        dirs: wp.array3d(dtype=wp.float64),
+        t_begin: wp.array2d(dtype=wp.float64),
+        t_end: wp.array2d(dtype=wp.float64),
+        nx: int,
+        ny: int,
+        nz: int,
+        out_t: wp.array2d(dtype=wp.float64),
+        out_label: wp.array2d(dtype=wp.int32),
+        counts: wp.array2d(dtype=wp.int32),
+    ):
+        b, r = wp.tid()
+        g = world_index[b]
+        ox = origins[b, 0]
+        oy = origins[b, 1]
+        oz = origins[b, 2]
+        dx = dirs[b, r, 0]
+        dy = dirs[b, r, 1]
+        dz = dirs[b, r, 2]
+        zero = wp.float64(0.0)
+        far = wp.float64(_FAR)
+        out_t[b, r] = far
+        out_label[b, r] = 0
 
-    t = t0
-    # Per-ray tallies of newly known cells, added to the environment's counts once at the
-    # end: one atomic per ray and label instead of one per cell.
-    new_free = wp.int32(0)
-    new_occupied = wp.int32(0)
-    new_roi = wp.int32(0)
-    while True:
+        # Slab test: the part [t0, t1) of the segment [t_begin, t_end) inside the grid box (cell units).
+        t0 = t_begin[b, r]
+        t1 = t_end[b, r]
+        if dx != zero:
+            ta = (zero - ox) / dx
+            tb = (wp.float64(nx) - ox) / dx
+            t0 = wp.max(t0, wp.min(ta, tb))
+            t1 = wp.min(t1, wp.max(ta, tb))
+        elif ox < zero or ox >= wp.float64(nx):
+            t1 = -wp.float64(1.0)
+        if dy != zero:
+            ta = (zero - oy) / dy
+            tb = (wp.float64(ny) - oy) / dy
+            t0 = wp.max(t0, wp.min(ta, tb))
+            t1 = wp.min(t1, wp.max(ta, tb))
+        elif oy < zero or oy >= wp.float64(ny):
+            t1 = -wp.float64(1.0)
+        if dz != zero:
+            ta = (zero - oz) / dz
+            tb = (wp.float64(nz) - oz) / dz
+            t0 = wp.max(t0, wp.min(ta, tb))
+            t1 = wp.min(t1, wp.max(ta, tb))
+        elif oz < zero or oz >= wp.float64(nz):
+            t1 = -wp.float64(1.0)
+        if not (t0 < t1):
+            return
+
+        ix = wp.clamp(int(wp.floor(ox + t0 * dx)), 0, nx - 1)
+        iy = wp.clamp(int(wp.floor(oy + t0 * dy)), 0, ny - 1)
+        iz = wp.clamp(int(wp.floor(oz + t0 * dz)), 0, nz - 1)
+        sx = 1
+        sy = 1
+        sz = 1
+        tnx = far
+        tny = far
+        tnz = far
+        tdx = far
+        tdy = far
+        tdz = far
+        if dx < zero:
+            sx = -1
+        if dy < zero:
+            sy = -1
+        if dz < zero:
+            sz = -1
+        if dx != zero:
+            tnx = (wp.float64(ix + wp.max(sx, 0)) - ox) / dx
+            tdx = wp.abs(wp.float64(1.0) / dx)
+        if dy != zero:
+            tny = (wp.float64(iy + wp.max(sy, 0)) - oy) / dy
+            tdy = wp.abs(wp.float64(1.0) / dy)
+        if dz != zero:
+            tnz = (wp.float64(iz + wp.max(sz, 0)) - oz) / dz
+            tdz = wp.abs(wp.float64(1.0) / dz)
+
+        # The flat index moves by a fixed stride per axis step.
         flat = (ix * ny + iy) * nz + iz
-        word = flat >> 2
-        shift = (flat & 3) * 8
-        packed = world[g, word]
-        value = (packed >> shift) & 255
-        label = value & LABEL_MASK
-        if mark != 0 and value < KNOWN_BIT:
-            fresh = wp.int32(1)
-            if atomic != 0:
-                # Other threads may mark the same word: the returned old flag says who won.
-                old = wp.atomic_or(world, g, word, KNOWN_BIT << shift)
-                if ((old >> shift) & KNOWN_BIT) != 0:
-                    fresh = 0
+        stride_x = sx * ny * nz
+        stride_y = sy * nz
+        t = t0
+        # Newly known cells of this ray, 16 bits per label (a ray crosses < 65536 cells),
+        # added to the environment's counts once at the end: one atomic per ray.
+        tally = wp.int64(0)
+        while True:
+            value = int(cells[g, flat])
+            label = value & LABEL_MASK
+            if wp.static(mark):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
+                if value < KNOWN_BIT:
+                    if wp.static(atomic):
+                        # Rays of one environment run in parallel: the old flag says who won.
+                        shift = (flat & 3) * 8
+                        old = wp.atomic_or(words, g, flat >> 2, KNOWN_BIT << shift)
+                        if ((old >> shift) & KNOWN_BIT) == 0:
+                            tally += wp.int64(1) << wp.int64(16 * label)
+                    else:
+                        # One thread per environment (the CPU path): a plain store.
+                        cells[g, flat] = wp.uint8(value | KNOWN_BIT)
+                        tally += wp.int64(1) << wp.int64(16 * label)
+            if label >= 2:
+                out_t[b, r] = t
+                out_label[b, r] = label
+                break
+            # Step to the next cell across the nearest boundary (lowest axis on ties).
+            if tnx <= tny and tnx <= tnz:
+                t = tnx
+                ix += sx
+                flat += stride_x
+                tnx += tdx
+                if ix < 0 or ix >= nx:
+                    break
+            elif tny <= tnz:
+                t = tny
+                iy += sy
+                flat += stride_y
+                tny += tdy
+                if iy < 0 or iy >= ny:
+                    break
             else:
-                # One thread per environment (the CPU path): a plain read-modify-write.
-                world[g, word] = packed | (KNOWN_BIT << shift)
-            if fresh != 0:
-                if label == 1:
-                    new_free += 1
-                elif label == 2:
-                    new_occupied += 1
-                else:
-                    new_roi += 1
-        if label >= 2:
-            out_t[b, r] = t
-            out_label[b, r] = label
-            break
-        # Step to the next cell across the nearest boundary (lowest axis on ties).
-        if tnx <= tny and tnx <= tnz:
-            t = tnx
-            ix += sx
-            tnx += tdx
-            if ix < 0 or ix >= nx:
+                t = tnz
+                iz += sz
+                flat += sz
+                tnz += tdz
+                if iz < 0 or iz >= nz:
+                    break
+            if not (t < t1):
                 break
-        elif tny <= tnz:
-            t = tny
-            iy += sy
-            tny += tdy
-            if iy < 0 or iy >= ny:
-                break
-        else:
-            t = tnz
-            iz += sz
-            tnz += tdz
-            if iz < 0 or iz >= nz:
-                break
-        if not (t < t1):
-            break
-    if new_free > 0:
-        wp.atomic_add(counts, b, 1, new_free)
-    if new_occupied > 0:
-        wp.atomic_add(counts, b, 2, new_occupied)
-    if new_roi > 0:
-        wp.atomic_add(counts, b, 3, new_roi)
+        if wp.static(mark):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
+            if tally != wp.int64(0):
+                for label in range(1, 4):
+                    n = int((tally >> wp.int64(16 * label)) & wp.int64(0xFFFF))
+                    if n > 0:
+                        wp.atomic_add(counts, b, label, n)
+
+    return cast
+
+
+_KERNELS = {(mark, atomic): _make_cast_kernel(mark, atomic) for mark in (False, True) for atomic in (False, True)}
 
 
 @dataclass
@@ -283,15 +294,18 @@ def cast_rays(
     out_label = torch.empty(B, R, dtype=torch.int32, device=device)
     counts = torch.zeros(B, 4, dtype=torch.int32, device=device)
     words = world.view(torch.int32)
-    use_atomics = int(device.type == "cuda" if atomic is None else atomic)
+    use_atomics = device.type == "cuda" if atomic is None else atomic
     nx, ny, nz = geometry.shape
+
+    kernel = _KERNELS[(bool(mark), bool(use_atomics) and bool(mark))]
 
     def launch(lo: int, hi: int, stream: wp.Stream | None = None) -> None:
         wp.launch(
-            _cast_kernel,
+            kernel,
             dim=(hi - lo, R),
             inputs=[
                 wp.from_torch(words),
+                wp.from_torch(world),
                 wp.from_torch(idx[lo:hi]),
                 wp.from_torch(o[lo:hi]),
                 wp.from_torch(d[lo:hi]),
@@ -300,8 +314,6 @@ def cast_rays(
                 nx,
                 ny,
                 nz,
-                int(mark),
-                use_atomics,
                 wp.from_torch(out_t[lo:hi]),
                 wp.from_torch(out_label[lo:hi]),
                 wp.from_torch(counts[lo:hi]),
