@@ -105,9 +105,14 @@ def observable_mask(
     if regions is not None:
         half = geometry.resolution / 2  # boxes padded so no solid cell pokes out of them
         regions = regions.to(device=device, dtype=torch.float64) + torch.tensor([-half, half], device=device)[:, None]
+    # Viewpoints in chunks; a cell seen from one chunk is not tried again from the next, so
+    # later chunks cast only towards the cells still hidden (most are found early).
+    pending = torch.arange(target_flat.numel(), device=device)
     for begin in range(0, points.shape[0], chunk):
+        if pending.numel() == 0:
+            break
         origins = points[begin : begin + chunk]
-        offsets = centres.unsqueeze(0) - origins.unsqueeze(1)
+        offsets = centres[pending].unsqueeze(0) - origins.unsqueeze(1)
         dist = offsets.norm(dim=-1)
         dirs = offsets / dist.unsqueeze(-1)
         start = None if regions is None else _first_entry(origins, dirs, dist, regions)
@@ -122,8 +127,10 @@ def observable_mask(
         )
         hit_points = origins.unsqueeze(1) + (cast.distance + _NUDGE * geometry.resolution).unsqueeze(-1) * dirs
         hit_cells = geometry.world_to_cell(torch.nan_to_num(hit_points, posinf=-1.0))
-        reached = torch.isfinite(cast.distance) & (geometry.flat_index(hit_cells) == target_flat.unsqueeze(0))
-        mask[target_flat[reached.any(dim=0)]] = True
+        target = target_flat[pending]
+        reached = (torch.isfinite(cast.distance) & (geometry.flat_index(hit_cells) == target.unsqueeze(0))).any(dim=0)
+        mask[target[reached]] = True
+        pending = pending[~reached]
     return mask.reshape(geometry.shape)
 
 
