@@ -29,18 +29,11 @@ from vpp.sensor import DepthCamera, PinholeCamera, rotation_from_ypr
 from vpp.world import BeliefMap
 
 
-def _rss_mb() -> float:
+def _status_mb(key: str) -> float:
+    """A memory figure of this process from /proc/self/status (``VmRSS``, ``VmHWM``), in MB."""
     with open("/proc/self/status") as f:
         for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-def _peak_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmHWM:"):
+            if line.startswith(key + ":"):
                 return int(line.split()[1]) / 1024
     return float("nan")
 
@@ -108,7 +101,7 @@ def run(device: str, batch: int, steps: int, scenes: list) -> dict:
         base = torch.cuda.memory_allocated()
     else:
         _reset_peak()
-        base = _rss_mb()
+        base = _status_mb("VmRSS")
     belief = BeliefMap(geometry, batch_size=batch, device=device)
     belief.reset(truths.to(device))
     pos, ypr = start_poses(boxes, upper, gen)
@@ -124,7 +117,7 @@ def run(device: str, batch: int, steps: int, scenes: list) -> dict:
             times.append(time.perf_counter() - t)
         cells += int(scan.new_counts.sum())
         pos, ypr = random_walk_step(pos, ypr, boxes, upper, gen)
-    mem = (torch.cuda.max_memory_allocated() - base) / 2**20 if device == "cuda" else _peak_mb() - base
+    mem = (torch.cuda.max_memory_allocated() - base) / 2**20 if device == "cuda" else _status_mb("VmHWM") - base
     mean = sum(times) / len(times)
     rays = batch * camera.camera.num_rays
     return {
