@@ -9,7 +9,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vpp.sensor import DepthCamera, PinholeCamera, rotation_from_ypr
+from vpp.sensor import DepthCamera, PinholeCamera, pack_labels, rotation_from_ypr
 from vpp.world import BeliefMap, CoverageTargets, GridGeometry, Label
 
 
@@ -148,6 +148,17 @@ def test_ideal_and_probabilistic_agree_on_a_noise_free_first_scan():
     assert torch.equal(a.new_counts, b.new_counts)
     cov = ideal.coverage(CoverageTargets.from_ground_truth(truth))
     assert 0 < float(cov.occupied[0]) < 1
+
+
+def test_probabilistic_environments_pick_their_ground_truth():
+    truths = torch.cat([wall_world(Label.ROI), wall_world(Label.OCCUPIED)])
+    cam = DepthCamera(PinholeCamera(width=8, height=6))
+    pose = (torch.tensor([[1.0, 1.0, 0.5]] * 3), torch.zeros(3, 3))
+    belief = BeliefMap(GEO, batch_size=3, mode="probabilistic")
+    scan = cam.scan(belief, *pose, ground_truth=pack_labels(truths), world_index=torch.tensor([1, 0, 1]))
+    assert scan.label[:, 3, 4].tolist() == [Label.OCCUPIED, Label.ROI, Label.OCCUPIED]
+    assert scan.new_counts[:, Label.ROI].tolist() == [0, int(scan.new_counts[1, Label.ROI]), 0]
+    assert scan.new_counts[1, Label.ROI] > 0
 
 
 def test_scan_argument_errors():

@@ -87,7 +87,9 @@ class DepthCamera:
             ground_truth: ``probabilistic`` mode only: true labels ``(G, X, Y, Z)`` or
                 already packed ``(G, N)`` (:func:`~vpp.sensor.kernels.pack_labels`); the
                 ``ideal`` belief holds its own.
-            world_index: ``(B,)`` which ground-truth grid each environment sees.
+            world_index: ``(B,)`` which ground-truth grid each environment sees (default:
+                the only one, or one per environment). Pack the ground truth once per
+                scene and pass the packed form: packing copies the whole grid.
             generator: random source for the depth noise.
         """
         device = belief.device
@@ -104,8 +106,9 @@ class DepthCamera:
             if ground_truth is None:
                 raise ValueError("a probabilistic belief needs the ground truth to cast through")
             world = ground_truth if ground_truth.dim() == 2 else pack_labels(ground_truth.to(device))
-            index = torch.zeros(position.shape[0], dtype=torch.long, device=device) if world.shape[0] == 1 else None
-            cast = cast_rays(world, belief.geometry, position, dirs, max_range, world_index=world_index or index)
+            if world_index is None and world.shape[0] == 1:  # one ground truth seen by every environment
+                world_index = torch.zeros(position.shape[0], dtype=torch.long, device=device)
+            cast = cast_rays(world, belief.geometry, position, dirs, max_range, world_index=world_index)
             distance = self._noisy(cast.distance, generator)
             # A noise-free hit lies exactly on the face of its cell; move the point a hair
             # inside so that it is binned into the cell the ray hit, not its neighbour.
