@@ -1,7 +1,8 @@
 """Camera update throughput: one depth frame per environment-step into an ideal belief.
 
 Prints one JSON object per configuration (CPU with B = 1 and 16; CUDA with B = 1, 16 and
-256 when a GPU is present), with the keys ``device``, ``batch``, ``ms_per_env_step``
+256 when a GPU is present; then the OctoMap-mode belief with depth noise, B = 1 and 4),
+with the keys ``device``, ``batch``, ``mode``, ``ms_per_env_step``
 (wall time of one batched ``DepthCamera.scan`` divided by B), ``rays_per_s``,
 ``mem_mb_per_env`` (peak memory growth while the belief exists and scans run, per env)
 and ``cells_per_ray`` (average traversal length, to compare machines and scenes).
@@ -25,7 +26,7 @@ import time
 import torch
 
 from vpp.scene import SceneConfig, make_scene
-from vpp.sensor import DepthCamera, PinholeCamera, rotation_from_ypr
+from vpp.sensor import DepthCamera, PinholeCamera, pack_labels, rotation_from_ypr
 from vpp.world import BeliefMap
 
 
@@ -89,28 +90,33 @@ def _warm_up() -> None:
     DepthCamera(PinholeCamera(width=4, height=3)).scan(belief, torch.full((1, 3), 0.1), torch.zeros(1, 3))
 
 
-def run(device: str, batch: int, steps: int, scenes: list) -> dict:
-    gen = torch.Generator().manual_seed(0)
+def run(device: str, batch: int, steps: int, scenes: list, mode: str = "ideal") -> dict:
+    gen = torch.Generator().manual_seed(0)  # the walk: the same in every mode
+    noise = torch.Generator(device=device).manual_seed(1)
     geometry = scenes[0].ground_truth.geometry
     truths = torch.stack([scenes[b % len(scenes)].ground_truth.labels for b in range(batch)])
     boxes = torch.stack([scenes[b % len(scenes)].collision_boxes for b in range(batch)])
     upper = torch.tensor(geometry.upper, dtype=torch.float64)
-    camera = DepthCamera(PinholeCamera())
+    camera = DepthCamera(PinholeCamera(), depth_noise_std=0.005 if mode == "probabilistic" else 0.0)
     if device == "cuda":
         torch.cuda.reset_peak_memory_stats()
         base = torch.cuda.memory_allocated()
     else:
         _reset_peak()
         base = _status_mb("VmRSS")
-    belief = BeliefMap(geometry, batch_size=batch, device=device)
-    belief.reset(truths.to(device))
+    belief = BeliefMap(geometry, batch_size=batch, mode=mode, device=device)
+    packed = None
+    if mode == "ideal":
+        belief.reset(truths.to(device))
+    else:
+        packed = pack_labels(truths.to(device))  # once per scene, as an environment would
     pos, ypr = start_poses(boxes, upper, gen)
     times, cells = [], 0
     for step in range(steps + 3):
         if device == "cuda":
             torch.cuda.synchronize()
         t = time.perf_counter()
-        scan = camera.scan(belief, pos.to(device), ypr.to(device))
+        scan = camera.scan(belief, pos.to(device), ypr.to(device), ground_truth=packed, generator=noise)
         if device == "cuda":
             torch.cuda.synchronize()
         if step >= 3:  # the first frames include kernel compilation and cache warm-up
@@ -123,6 +129,7 @@ def run(device: str, batch: int, steps: int, scenes: list) -> dict:
     return {
         "device": device,
         "batch": batch,
+        "mode": mode,
         "ms_per_env_step": round(mean / batch * 1e3, 3),
         "rays_per_s": round(rays / mean),
         "mem_mb_per_env": round(mem / batch, 2),
@@ -138,14 +145,21 @@ def main() -> None:
     parser.add_argument("--batches", type=int, nargs="*", default=[1, 16])
     parser.add_argument("--cuda-batches", type=int, nargs="*", default=[1, 16, 256])
     parser.add_argument("--scenes", type=int, default=4, help="distinct scenes, tiled over the batch")
+    parser.add_argument(
+        "--probabilistic-batches", type=int, nargs="*", default=[1, 4], help="OctoMap-mode belief, 5 mm depth noise"
+    )
     args = parser.parse_args()
     scenes = [make_scene(SceneConfig(), seed=s) for s in range(args.scenes)]
     _warm_up()
     for batch in args.batches:
         print(json.dumps(run("cpu", batch, args.steps, scenes)), flush=True)
+    for batch in args.probabilistic_batches:
+        print(json.dumps(run("cpu", batch, args.steps, scenes, mode="probabilistic")), flush=True)
     if torch.cuda.is_available():
         for batch in args.cuda_batches:
             print(json.dumps(run("cuda", batch, args.steps, scenes)), flush=True)
+        for batch in args.probabilistic_batches:
+            print(json.dumps(run("cuda", batch, args.steps, scenes, mode="probabilistic")), flush=True)
 
 
 if __name__ == "__main__":

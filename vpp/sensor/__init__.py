@@ -1,8 +1,8 @@
 """The simulated camera: pinhole model, batched exact voxel ray casting, depth frames."""
 
 from vpp.sensor.camera import PinholeCamera, rotation_from_ypr, world_rays
-from vpp.sensor.depth_camera import DepthCamera, Scan, integrate_points
-from vpp.sensor.kernels import CastResult, cast_rays, pack_labels
+from vpp.sensor.depth_camera import DepthCamera, Scan, integrate_points, integrate_points_reference
+from vpp.sensor.kernels import CastResult, apply_misses, cast_rays, pack_labels
 from vpp.sensor.traversal import Traversal, traverse
 
 __all__ = [
@@ -11,8 +11,10 @@ __all__ = [
     "PinholeCamera",
     "Scan",
     "Traversal",
+    "apply_misses",
     "cast_rays",
     "integrate_points",
+    "integrate_points_reference",
     "pack_labels",
     "rotation_from_ypr",
     "traverse",

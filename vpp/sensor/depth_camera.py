@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import torch
 
 from vpp.sensor.camera import PinholeCamera, rotation_from_ypr, world_rays
-from vpp.sensor.kernels import cast_rays, pack_labels
+from vpp.sensor.kernels import apply_misses, cast_rays, pack_labels
 from vpp.sensor.traversal import traverse
-from vpp.world.belief import BeliefMap
+from vpp.world.belief import SCAN_FLAG, BeliefMap
 from vpp.world.labels import Label
 
 _FACE_NUDGE = 1e-6  # cells
@@ -130,6 +130,25 @@ class DepthCamera:
         return torch.where(torch.isfinite(distance), (distance + noise * self.depth_noise_std).clamp(min=0.0), distance)
 
 
+def _endpoints(
+    belief: BeliefMap,
+    origins: torch.Tensor,
+    directions: torch.Tensor,
+    distance: torch.Tensor,
+    is_roi: torch.Tensor,
+    max_range: float,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Segment lengths ``(B, R)`` and the measured points' cells: env, flat index, is-ROI."""
+    hit = torch.isfinite(distance) & (distance <= max_range)
+    length = torch.where(hit, distance, torch.full_like(distance, max_range))
+    geo = belief.geometry
+    env, ray = torch.nonzero(hit, as_tuple=True)
+    points = origins.to(torch.float64)[env] + distance[env, ray].unsqueeze(-1) * directions.to(torch.float64)[env, ray]
+    cells = geo.world_to_cell(points)
+    inside = geo.contains_cell(cells)
+    return length, env[inside], geo.flat_index(cells[inside]), is_roi[env, ray][inside]
+
+
 def integrate_points(
     belief: BeliefMap,
     origins: torch.Tensor,
@@ -143,18 +162,36 @@ def integrate_points(
     Ray ``r`` of environment ``b`` measured a point at ``origins[b] + distance[b, r] *
     directions[b, r]`` (``inf``: no return). The cells between the origin and the point
     are passed (miss); the point's cell is hit, as ROI where ``is_roi``. Rays with no
-    return, or beyond ``max_range``, are passed up to ``max_range`` with no hit.
+    return, or beyond ``max_range``, are passed up to ``max_range`` with no hit. Each
+    cell is updated once per scan, a hit winning over a pass.
+
+    The passes run in the traversal kernel (:func:`~vpp.sensor.kernels.apply_misses`),
+    the few hit cells in torch; :func:`integrate_points_reference` is the same insertion
+    in plain torch, the oracle the tests hold this against.
 
     Returns ``(B, 4)`` counts of cells whose label changed, by new label.
     """
-    hit = torch.isfinite(distance) & (distance <= max_range)
-    seg = torch.where(hit, distance, torch.full_like(distance, max_range))
-    passed = traverse(belief.geometry, origins.unsqueeze(1), directions, seg)
-    geo = belief.geometry
-    env, ray = torch.nonzero(hit, as_tuple=True)
-    points = origins.to(torch.float64)[env] + distance[env, ray].unsqueeze(-1) * directions.to(torch.float64)[env, ray]
-    cells = geo.world_to_cell(points)
-    inside = geo.contains_cell(cells)
-    return belief.integrate(
-        env[inside], geo.flat_index(cells[inside]), is_roi[env, ray][inside], passed.env, passed.flat
-    )
+    length, env, flat, roi = _endpoints(belief, origins, directions, distance, is_roi, max_range)
+    occupancy = belief.occupancy.view(-1)
+    keys = env * belief.occupancy.shape[1] + flat
+    occupancy[keys] = occupancy[keys] | SCAN_FLAG  # hit cells: the pass must leave them alone
+    try:
+        passed = apply_misses(belief.occupancy, belief.roi, belief.geometry, origins, directions, length)
+    finally:
+        belief.occupancy.bitwise_and_(0xFF ^ SCAN_FLAG)  # no flag may outlive the scan
+    hits = belief.integrate(env, flat, roi, env[:0], flat[:0])
+    return passed + hits
+
+
+def integrate_points_reference(
+    belief: BeliefMap,
+    origins: torch.Tensor,
+    directions: torch.Tensor,
+    distance: torch.Tensor,
+    is_roi: torch.Tensor,
+    max_range: float,
+) -> torch.Tensor:
+    """:func:`integrate_points` in plain torch: the reference traversal, then one update."""
+    length, env, flat, roi = _endpoints(belief, origins, directions, distance, is_roi, max_range)
+    passed = traverse(belief.geometry, origins.unsqueeze(1), directions, length)
+    return belief.integrate(env, flat, roi, passed.env, passed.flat)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import torch
 import warp as wp
 
-from vpp.world.belief import KNOWN_BIT, LABEL_MASK
+from vpp.world.belief import CODE_MIN, CODE_MISS, CODE_ZERO, KNOWN_BIT, LABEL_MASK, SCAN_FLAG
 from vpp.world.grid import GridGeometry
 from vpp.world.memory import zeros_huge
 
@@ -39,7 +39,11 @@ wp.config.log_level = wp.LOG_ERROR
 
 _FAR = 1.0e300
 KNOWN_BIT = wp.constant(KNOWN_BIT)
-LABEL_MASK = wp.constant(LABEL_MASK)  # "no boundary ahead" on an axis the ray does not move along
+LABEL_MASK = wp.constant(LABEL_MASK)
+SCAN_FLAG = wp.constant(SCAN_FLAG)
+CODE_ZERO = wp.constant(CODE_ZERO)
+CODE_MISS = wp.constant(CODE_MISS)
+CODE_MIN = wp.constant(CODE_MIN)  # "no boundary ahead" on an axis the ray does not move along
 
 _init_lock = threading.Lock()
 _initialised = False
@@ -54,17 +58,46 @@ def _ensure_warp() -> None:
             _initialised = True
 
 
-def _make_cast_kernel(mark: bool, atomic: bool):
-    """The ray-cast kernel, specialised (at compile time) for marking and for atomics.
+@wp.func
+def _missed(code: int) -> int:
+    """An occupancy code after one miss (a never-observed cell starts at log-odds 0)."""
+    start = code
+    if code == 0:
+        start = CODE_ZERO
+    return wp.max(start + CODE_MISS, CODE_MIN)
 
-    Specialising keeps the inner loop short: the checks for "should I mark" and "must I
-    mark atomically" are not evaluated per cell.
+
+@wp.func
+def _code_label(occupancy: int, roi: int) -> int:
+    """The label of probabilistic codes, as :func:`vpp.world.belief.labels_from_codes`."""
+    label = wp.int32(0)
+    if occupancy != 0:
+        label = 1
+        if occupancy > CODE_ZERO:
+            label = 2
+            if roi > CODE_ZERO:
+                label = 3
+    return label
+
+
+def _make_kernel(mode: str, atomic: bool):
+    """The traversal kernel, specialised (at compile time) for what it does to each cell.
+
+    ``mode``: ``"cast"`` stops each ray at its first solid cell of a packed world;
+    ``"mark"`` does that and sets the known flag of every cell it visits; ``"miss"`` walks
+    a probabilistic belief's occupancy codes to the end of each segment and applies one
+    OctoMap miss per cell and scan (cells flagged with ``SCAN_FLAG`` are skipped: the
+    scan's hit cells, and cells an earlier ray of the scan already passed). Specialising
+    keeps the inner loop short: none of these choices is evaluated per cell.
     """
+    mark = mode == "mark"
+    miss = mode == "miss"
 
     @wp.kernel(module="unique")
     def cast(
         words: wp.array2d(dtype=wp.int32),
         cells: wp.array2d(dtype=wp.uint8),
+        roi_codes: wp.array2d(dtype=wp.uint8),
         world_index: wp.array1d(dtype=wp.int32),
         origins: wp.array2d(dtype=wp.float64),
         dirs: wp.array3d(dtype=wp.float64),
@@ -156,6 +189,33 @@ def _make_cast_kernel(mark: bool, atomic: bool):
         while True:
             value = int(cells[g, flat])
             label = value & LABEL_MASK
+            if wp.static(miss):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
+                if value < SCAN_FLAG:
+                    roi_code = int(roi_codes[g, flat]) & 127
+                    after = _missed(value)
+                    applied = wp.int32(1)
+                    if wp.static(atomic):
+                        # Compare-and-swap the byte inside its 32-bit word until this ray
+                        # wins, or another ray of the scan has passed the cell first.
+                        shift = (flat & 3) * 8
+                        applied = wp.int32(0)
+                        while True:
+                            old_word = words[g, flat >> 2]
+                            current = (old_word >> shift) & 255
+                            if current >= SCAN_FLAG:
+                                break
+                            value = current
+                            after = _missed(current)
+                            new_word = old_word ^ ((current ^ (after | SCAN_FLAG)) << shift)
+                            if wp.atomic_cas(words, g, flat >> 2, old_word, new_word) == old_word:
+                                applied = 1
+                                break
+                    else:
+                        cells[g, flat] = wp.uint8(after | SCAN_FLAG)
+                    if applied != 0:
+                        new_label = _code_label(after, roi_code)
+                        if new_label != _code_label(value, roi_code):
+                            tally += wp.int64(1) << wp.int64(16 * new_label)
             if wp.static(mark):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
                 if value < KNOWN_BIT:
                     if wp.static(atomic):
@@ -168,10 +228,11 @@ def _make_cast_kernel(mark: bool, atomic: bool):
                         # One thread per environment (the CPU path): a plain store.
                         cells[g, flat] = wp.uint8(value | KNOWN_BIT)
                         tally += wp.int64(1) << wp.int64(16 * label)
-            if label >= 2:
-                out_t[b, r] = t
-                out_label[b, r] = label
-                break
+            if wp.static(not miss):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
+                if label >= 2:
+                    out_t[b, r] = t
+                    out_label[b, r] = label
+                    break
             # Step to the next cell across the nearest boundary (lowest axis on ties).
             if tnx <= tny and tnx <= tnz:
                 t = tnx
@@ -196,7 +257,7 @@ def _make_cast_kernel(mark: bool, atomic: bool):
                     break
             if not (t < t1):
                 break
-        if wp.static(mark):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
+        if wp.static(mark or miss):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
             if tally != wp.int64(0):
                 for label in range(1, 4):
                     n = int((tally >> wp.int64(16 * label)) & wp.int64(0xFFFF))
@@ -206,7 +267,7 @@ def _make_cast_kernel(mark: bool, atomic: bool):
     return cast
 
 
-_KERNELS = {(mark, atomic): _make_cast_kernel(mark, atomic) for mark in (False, True) for atomic in (False, True)}
+_KERNELS = {(mode, atomic): _make_kernel(mode, atomic) for mode in ("cast", "mark", "miss") for atomic in (False, True)}
 
 
 @dataclass
@@ -235,6 +296,30 @@ def _executor() -> ThreadPoolExecutor:
     if _pool is None:
         _pool = ThreadPoolExecutor(max_workers=_num_workers(), thread_name_prefix="vpp-raycast")
     return _pool
+
+
+def _launch(kernel, B: int, R: int, device: torch.device, inputs) -> None:
+    """Run ``kernel`` over ``(B, R)``; ``inputs(lo, hi)`` gives the arguments for envs ``lo:hi``.
+
+    On CUDA: one launch on torch's current stream. On the CPU, Warp runs a launch on one
+    thread, so whole environments are split into chunks launched from a thread pool (Warp
+    releases the GIL while a CPU kernel runs); no two chunks touch the same environment.
+    """
+    if device.type == "cuda":
+        stream = wp.stream_from_torch(torch.cuda.current_stream(device))
+        wp.launch(kernel, dim=(B, R), inputs=inputs(0, B), device=str(device), stream=stream)
+        return
+    workers = min(_num_workers(), B)
+    bounds = [round(i * B / workers) for i in range(workers + 1)]
+
+    def chunk(i: int) -> None:
+        lo, hi = bounds[i], bounds[i + 1]
+        wp.launch(kernel, dim=(hi - lo, R), inputs=inputs(lo, hi), device="cpu")
+
+    if workers == 1:
+        chunk(0)
+    else:
+        list(_executor().map(chunk, range(workers)))
 
 
 def cast_rays(
@@ -297,48 +382,104 @@ def cast_rays(
     use_atomics = device.type == "cuda" if atomic is None else atomic
     nx, ny, nz = geometry.shape
 
-    kernel = _KERNELS[(bool(mark), bool(use_atomics) and bool(mark))]
-
-    def launch(lo: int, hi: int, stream: wp.Stream | None = None) -> None:
-        wp.launch(
-            kernel,
-            dim=(hi - lo, R),
-            inputs=[
-                wp.from_torch(words),
-                wp.from_torch(world),
-                wp.from_torch(idx[lo:hi]),
-                wp.from_torch(o[lo:hi]),
-                wp.from_torch(d[lo:hi]),
-                wp.from_torch(t_begin[lo:hi]),
-                wp.from_torch(t_end[lo:hi]),
-                nx,
-                ny,
-                nz,
-                wp.from_torch(out_t[lo:hi]),
-                wp.from_torch(out_label[lo:hi]),
-                wp.from_torch(counts[lo:hi]),
-            ],
-            device=str(device) if device.type == "cuda" else "cpu",
-            stream=stream,
-        )
-
-    if device.type == "cuda":
-        launch(0, B, stream=wp.stream_from_torch(torch.cuda.current_stream(device)))
-    else:
-        # Warp's CPU launches are serial; chunks of whole environments go to separate
-        # threads. Environments never share a world row when marking, so no two threads
-        # write the same byte (Warp's CPU atomics are not thread-safe across launches).
-        if mark and world_index.numel() != torch.unique(world_index).numel():
-            raise ValueError("mark=True needs a world row per environment (world_index must be unique)")
-        workers = min(_num_workers(), B)
-        bounds = [round(i * B / workers) for i in range(workers + 1)]
-        if workers == 1:
-            launch(0, B)
-        else:
-            list(_executor().map(lambda i: launch(bounds[i], bounds[i + 1]), range(workers)))
+    if mark and device.type != "cuda" and world_index.numel() != torch.unique(world_index).numel():
+        # CPU chunks run in parallel threads and Warp's CPU atomics are not thread-safe.
+        raise ValueError("mark=True needs a world row per environment (world_index must be unique)")
+    kernel = _KERNELS[("mark", bool(use_atomics)) if mark else ("cast", False)]
+    _launch(
+        kernel,
+        B,
+        R,
+        device,
+        lambda lo, hi: [
+            wp.from_torch(words),
+            wp.from_torch(world),
+            wp.from_torch(world[:1, :4]),  # ROI codes: used in "miss" mode only
+            wp.from_torch(idx[lo:hi]),
+            wp.from_torch(o[lo:hi]),
+            wp.from_torch(d[lo:hi]),
+            wp.from_torch(t_begin[lo:hi]),
+            wp.from_torch(t_end[lo:hi]),
+            nx,
+            ny,
+            nz,
+            wp.from_torch(out_t[lo:hi]),
+            wp.from_torch(out_label[lo:hi]),
+            wp.from_torch(counts[lo:hi]),
+        ],
+    )
 
     distance = torch.where(out_t >= _FAR, torch.full_like(out_t, float("inf")), out_t * res)
     return CastResult(distance=distance, label=out_label.to(torch.uint8), new_counts=counts.to(torch.int64))
+
+
+def apply_misses(
+    occupancy: torch.Tensor,
+    roi: torch.Tensor,
+    geometry: GridGeometry,
+    origins: torch.Tensor,
+    directions: torch.Tensor,
+    length: torch.Tensor,
+    *,
+    atomic: bool | None = None,
+) -> torch.Tensor:
+    """One OctoMap miss for every cell the segments pass, once per cell (the scan's pass).
+
+    Args:
+        occupancy, roi: a probabilistic belief's ``(B, N)`` code tensors, ``N`` a multiple
+            of 4. Cells whose occupancy byte has ``SCAN_FLAG`` set are skipped; every cell
+            this call updates gets the flag, so the caller clears it after the scan.
+        geometry: the grid.
+        origins: ``(B, 3)`` segment origins in metres.
+        directions: ``(B, R, 3)`` unit directions.
+        length: ``(B, R)`` segment lengths in metres: cells entered before it are passed.
+        atomic: as in :func:`cast_rays` (default: on CUDA only).
+
+    Returns:
+        ``(B, 4)`` int64 counts of cells whose label changed, by new label.
+    """
+    _ensure_warp()
+    device = directions.device
+    B, R, _ = directions.shape
+    for name, codes in (("occupancy", occupancy), ("roi", roi)):
+        if codes.dtype != torch.uint8 or codes.shape[0] != B or codes.shape[1] % 4 or not codes.is_contiguous():
+            raise ValueError(f"{name} must be a contiguous (B, N) uint8 tensor with N a multiple of 4")
+    res = geometry.resolution
+    grid_origin = torch.tensor(geometry.origin, dtype=torch.float64, device=device)
+    o = ((origins.to(torch.float64) - grid_origin) / res).contiguous()
+    d = directions.to(torch.float64).contiguous()
+    t_end = (length.to(device=device, dtype=torch.float64) / res).expand(B, R).contiguous()
+    t_begin = torch.zeros(B, R, dtype=torch.float64, device=device)
+    idx = torch.arange(B, dtype=torch.int32, device=device)
+    out_t = torch.empty(B, R, dtype=torch.float64, device=device)
+    out_label = torch.empty(B, R, dtype=torch.int32, device=device)
+    counts = torch.zeros(B, 4, dtype=torch.int32, device=device)
+    use_atomics = device.type == "cuda" if atomic is None else atomic
+    words = occupancy.view(torch.int32)
+    nx, ny, nz = geometry.shape
+    _launch(
+        _KERNELS[("miss", bool(use_atomics))],
+        B,
+        R,
+        device,
+        lambda lo, hi: [
+            wp.from_torch(words),
+            wp.from_torch(occupancy),
+            wp.from_torch(roi),
+            wp.from_torch(idx[lo:hi]),
+            wp.from_torch(o[lo:hi]),
+            wp.from_torch(d[lo:hi]),
+            wp.from_torch(t_begin[lo:hi]),
+            wp.from_torch(t_end[lo:hi]),
+            nx,
+            ny,
+            nz,
+            wp.from_torch(out_t[lo:hi]),
+            wp.from_torch(out_label[lo:hi]),
+            wp.from_torch(counts[lo:hi]),
+        ],
+    )
+    return counts.to(torch.int64)
 
 
 def pack_labels(labels: torch.Tensor) -> torch.Tensor:

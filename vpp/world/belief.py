@@ -51,18 +51,23 @@ LOG_ODDS_MISS = -0.4
 LOG_ODDS_MIN = -2.0
 LOG_ODDS_MAX = 3.5
 _STEP = 0.05  # every constant above is an integer number of these
-_ZERO_CODE = 41  # code of log-odds 0; code 0 is "never observed"
-_HIT = round(LOG_ODDS_HIT / _STEP)
-_MISS = round(LOG_ODDS_MISS / _STEP)
-_CODE_MIN = round(LOG_ODDS_MIN / _STEP) + _ZERO_CODE
-_CODE_MAX = round(LOG_ODDS_MAX / _STEP) + _ZERO_CODE
+#: Probabilistic storage: the byte code of log-odds 0 (code 0 is "never observed"), the
+#: hit and miss increments in code steps, and the clamping range of the codes.
+CODE_ZERO = 41
+CODE_HIT = round(LOG_ODDS_HIT / _STEP)
+CODE_MISS = round(LOG_ODDS_MISS / _STEP)
+CODE_MIN = round(LOG_ODDS_MIN / _STEP) + CODE_ZERO
+CODE_MAX = round(LOG_ODDS_MAX / _STEP) + CODE_ZERO
+#: Codes use 7 bits; bit 7 of an occupancy byte is a scratch flag that the scan insertion
+#: of :mod:`vpp.sensor` sets and clears within one scan (never set between scans).
+SCAN_FLAG = 0x80
 
 Mode = Literal["ideal", "probabilistic"]
 
 
 def log_odds_from_code(code: torch.Tensor) -> torch.Tensor:
     """Log-odds (float32) of stored codes; NaN where the cell was never observed."""
-    value = (code.to(torch.float32) - _ZERO_CODE) * _STEP
+    value = (code.to(torch.float32) - CODE_ZERO) * _STEP
     return torch.where(code == 0, torch.full_like(value, float("nan")), value)
 
 
@@ -161,8 +166,9 @@ class BeliefMap:
             # Until reset() provides the truth, every cell is unknown with label code 0.
             self.world = zeros_huge((batch_size, _padded(n)), torch.uint8, self.device)
         else:
-            self.occupancy = zeros_huge((batch_size, n), torch.uint8, self.device)
-            self.roi = zeros_huge((batch_size, n), torch.uint8, self.device)
+            # Rows padded to whole 32-bit words, for the kernels' compare-and-swap on CUDA.
+            self.occupancy = zeros_huge((batch_size, _padded(n)), torch.uint8, self.device)
+            self.roi = zeros_huge((batch_size, _padded(n)), torch.uint8, self.device)
 
     # ------------------------------------------------------------------ state
     @property
@@ -217,7 +223,7 @@ class BeliefMap:
             packed = self.world[:, :n]
             labels = torch.where(packed >= KNOWN_BIT, packed & LABEL_MASK, torch.zeros_like(packed))
         else:
-            labels = _labels_from_codes(self.occupancy, self.roi)
+            labels = labels_from_codes(self.occupancy[:, :n], self.roi[:, :n])
         return labels.reshape(self.batch_size, *self.geometry.shape)
 
     def labels_at(self, flat: torch.Tensor) -> torch.Tensor:
@@ -227,7 +233,7 @@ class BeliefMap:
             packed = torch.gather(self.world, 1, safe)
             labels = torch.where(packed >= KNOWN_BIT, packed & LABEL_MASK, torch.zeros_like(packed))
         else:
-            labels = _labels_from_codes(torch.gather(self.occupancy, 1, safe), torch.gather(self.roi, 1, safe))
+            labels = labels_from_codes(torch.gather(self.occupancy, 1, safe), torch.gather(self.roi, 1, safe))
         return torch.where(flat >= 0, labels, torch.zeros_like(labels))
 
     def known_counts(self) -> torch.Tensor:
@@ -290,7 +296,7 @@ class BeliefMap:
                 f"hit_is_roi {tuple(hit_is_roi.shape)}; "
                 f"env_free {tuple(env_free.shape)}, flat_free {tuple(flat_free.shape)}"
             )
-        n = self.geometry.num_cells
+        n = self.occupancy.shape[1]  # row length, padding included
         dev = self.device
         hit_keys = env_hit.to(dev) * n + flat_hit.to(dev)
         hit_is_roi = hit_is_roi.to(dev)
@@ -303,12 +309,12 @@ class BeliefMap:
 
         touched = torch.cat((occ_hit, free))
         occ, roi = self.occupancy.view(-1), self.roi.view(-1)
-        before = _labels_from_codes(occ[touched], roi[touched])
-        occ[occ_hit] = _updated(occ[occ_hit], _HIT)
-        occ[free] = _updated(occ[free], _MISS)
-        roi[roi_hit] = _updated(roi[roi_hit], _HIT)
-        roi[roi_miss] = _updated(roi[roi_miss], _MISS)
-        after = _labels_from_codes(occ[touched], roi[touched])
+        before = labels_from_codes(occ[touched], roi[touched])
+        occ[occ_hit] = _updated(occ[occ_hit], CODE_HIT)
+        occ[free] = _updated(occ[free], CODE_MISS)
+        roi[roi_hit] = _updated(roi[roi_hit], CODE_HIT)
+        roi[roi_miss] = _updated(roi[roi_miss], CODE_MISS)
+        after = labels_from_codes(occ[touched], roi[touched])
         changed = after != before
         return self._count(touched[changed] // n, after[changed].long())
 
@@ -323,12 +329,13 @@ class BeliefMap:
 
 def _updated(code: torch.Tensor, delta: int) -> torch.Tensor:
     """Codes after adding ``delta`` log-odds steps; a never-observed cell starts at 0."""
-    value = torch.where(code == 0, torch.full_like(code, _ZERO_CODE), code).to(torch.int16) + delta
-    return value.clamp(_CODE_MIN, _CODE_MAX).to(torch.uint8)
+    value = torch.where(code == 0, torch.full_like(code, CODE_ZERO), code).to(torch.int16) + delta
+    return value.clamp(CODE_MIN, CODE_MAX).to(torch.uint8)
 
 
-def _labels_from_codes(occupancy: torch.Tensor, roi: torch.Tensor) -> torch.Tensor:
-    occupied = occupancy > _ZERO_CODE
+def labels_from_codes(occupancy: torch.Tensor, roi: torch.Tensor) -> torch.Tensor:
+    """Belief labels of probabilistic occupancy and ROI codes (same shapes, uint8)."""
+    occupied = occupancy > CODE_ZERO
     labels = torch.where(occupied, torch.full_like(occupancy, int(Label.OCCUPIED)), torch.full_like(occupancy, 1))
-    labels = torch.where(occupied & (roi > _ZERO_CODE), torch.full_like(labels, int(Label.ROI)), labels)
+    labels = torch.where(occupied & (roi > CODE_ZERO), torch.full_like(labels, int(Label.ROI)), labels)
     return torch.where(occupancy == 0, torch.zeros_like(labels), labels)
