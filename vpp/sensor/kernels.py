@@ -37,13 +37,13 @@ from vpp.world.memory import zeros_huge
 # Silence Warp's start-up banner, per-module build lines and the no-CUDA-driver warning on CPU machines.
 wp.config.log_level = wp.LOG_ERROR
 
-_FAR = 1.0e300
+_FAR = 1.0e300  # "no boundary ahead" on an axis the ray does not move along
 KNOWN_BIT = wp.constant(KNOWN_BIT)
 LABEL_MASK = wp.constant(LABEL_MASK)
 SCAN_FLAG = wp.constant(SCAN_FLAG)
 CODE_ZERO = wp.constant(CODE_ZERO)
 CODE_MISS = wp.constant(CODE_MISS)
-CODE_MIN = wp.constant(CODE_MIN)  # "no boundary ahead" on an axis the ray does not move along
+CODE_MIN = wp.constant(CODE_MIN)
 
 _init_lock = threading.Lock()
 _initialised = False
@@ -259,10 +259,10 @@ def _make_kernel(mode: str, atomic: bool):
                 break
         if wp.static(mark or miss):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
             if tally != wp.int64(0):
-                for label in range(1, 4):
-                    n = int((tally >> wp.int64(16 * label)) & wp.int64(0xFFFF))
+                for code in range(1, 4):
+                    n = int((tally >> wp.int64(16 * code)) & wp.int64(0xFFFF))
                     if n > 0:
-                        wp.atomic_add(counts, b, label, n)
+                        wp.atomic_add(counts, b, code, n)
 
     return cast
 
