@@ -59,6 +59,25 @@ def _ensure_warp() -> None:
 
 
 @wp.func
+def _clip_to_slab(span: wp.vec2d, o: wp.float64, d: wp.float64, n: int) -> wp.vec2d:
+    """``span`` (ray parameters ``[t0, t1)``) cut to the slab ``0 <= o + t d < n`` of one axis.
+
+    A ray parallel to the slab is inside it for every ``t`` or for none (empty span).
+    """
+    zero = wp.float64(0.0)
+    t0 = span[0]
+    t1 = span[1]
+    if d != zero:
+        ta = (zero - o) / d
+        tb = (wp.float64(n) - o) / d
+        t0 = wp.max(t0, wp.min(ta, tb))
+        t1 = wp.min(t1, wp.max(ta, tb))
+    elif o < zero or o >= wp.float64(n):
+        t1 = -wp.float64(1.0)
+    return wp.vec2d(t0, t1)
+
+
+@wp.func
 def _missed(code: int) -> int:
     """An occupancy code after one miss (a never-observed cell starts at log-odds 0)."""
     start = code
@@ -124,29 +143,12 @@ def _make_kernel(mode: str, atomic: bool):
         out_label[b, r] = 0
 
         # Slab test: the part [t0, t1) of the segment [t_begin, t_end) inside the grid box (cell units).
-        t0 = t_begin[b, r]
-        t1 = t_end[b, r]
-        if dx != zero:
-            ta = (zero - ox) / dx
-            tb = (wp.float64(nx) - ox) / dx
-            t0 = wp.max(t0, wp.min(ta, tb))
-            t1 = wp.min(t1, wp.max(ta, tb))
-        elif ox < zero or ox >= wp.float64(nx):
-            t1 = -wp.float64(1.0)
-        if dy != zero:
-            ta = (zero - oy) / dy
-            tb = (wp.float64(ny) - oy) / dy
-            t0 = wp.max(t0, wp.min(ta, tb))
-            t1 = wp.min(t1, wp.max(ta, tb))
-        elif oy < zero or oy >= wp.float64(ny):
-            t1 = -wp.float64(1.0)
-        if dz != zero:
-            ta = (zero - oz) / dz
-            tb = (wp.float64(nz) - oz) / dz
-            t0 = wp.max(t0, wp.min(ta, tb))
-            t1 = wp.min(t1, wp.max(ta, tb))
-        elif oz < zero or oz >= wp.float64(nz):
-            t1 = -wp.float64(1.0)
+        span = wp.vec2d(t_begin[b, r], t_end[b, r])
+        span = _clip_to_slab(span, ox, dx, nx)
+        span = _clip_to_slab(span, oy, dy, ny)
+        span = _clip_to_slab(span, oz, dz, nz)
+        t0 = span[0]
+        t1 = span[1]
         if not (t0 < t1):
             return
 
@@ -322,6 +324,64 @@ def _launch(kernel, B: int, R: int, device: torch.device, inputs) -> None:
         list(_executor().map(chunk, range(workers)))
 
 
+def _traverse(
+    kernel,
+    cells: torch.Tensor,
+    roi_codes: torch.Tensor,
+    world_index: torch.Tensor,
+    geometry: GridGeometry,
+    origins: torch.Tensor,
+    directions: torch.Tensor,
+    start: torch.Tensor | None,
+    length: float | torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Run a traversal kernel over rays in metres; returns its ``(t, label, counts)`` outputs.
+
+    Converts origins and segment bounds to the kernel's cell units (float64), allocates the
+    outputs and launches on the rays' device. ``t`` is in cells, ``_FAR`` where no stop.
+    """
+    device = directions.device
+    B, R, _ = directions.shape
+    res = geometry.resolution
+    grid_origin = torch.tensor(geometry.origin, dtype=torch.float64, device=device)
+    o = ((origins.to(torch.float64) - grid_origin) / res).contiguous()
+    d = directions.to(torch.float64).contiguous()
+    idx = world_index.to(device=device, dtype=torch.int32).contiguous()
+    t_end = (torch.as_tensor(length, dtype=torch.float64, device=device) / res).expand(B, R).contiguous()
+    if start is None:
+        t_begin = torch.zeros(B, R, dtype=torch.float64, device=device)
+    else:
+        t_begin = (start.to(device=device, dtype=torch.float64) / res).expand(B, R).contiguous()
+    out_t = torch.empty(B, R, dtype=torch.float64, device=device)
+    out_label = torch.empty(B, R, dtype=torch.int32, device=device)
+    counts = torch.zeros(B, 4, dtype=torch.int32, device=device)
+    words = cells.view(torch.int32)
+    nx, ny, nz = geometry.shape
+    _launch(
+        kernel,
+        B,
+        R,
+        device,
+        lambda lo, hi: [
+            wp.from_torch(words),
+            wp.from_torch(cells),
+            wp.from_torch(roi_codes),
+            wp.from_torch(idx[lo:hi]),
+            wp.from_torch(o[lo:hi]),
+            wp.from_torch(d[lo:hi]),
+            wp.from_torch(t_begin[lo:hi]),
+            wp.from_torch(t_end[lo:hi]),
+            nx,
+            ny,
+            nz,
+            wp.from_torch(out_t[lo:hi]),
+            wp.from_torch(out_label[lo:hi]),
+            wp.from_torch(counts[lo:hi]),
+        ],
+    )
+    return out_t, out_label, counts
+
+
 def cast_rays(
     world: torch.Tensor,
     geometry: GridGeometry,
@@ -356,7 +416,7 @@ def cast_rays(
     """
     _ensure_warp()
     device = directions.device
-    B, R, _ = directions.shape
+    B = directions.shape[0]
     if world.dtype != torch.uint8 or world.dim() != 2 or world.shape[1] % 4 or not world.is_contiguous():
         raise ValueError("world must be a contiguous (G, N) uint8 tensor with N a multiple of 4")
     if world.shape[1] < geometry.num_cells:
@@ -365,51 +425,16 @@ def cast_rays(
         raise ValueError(f"world is on {world.device} but the rays are on {device}")
     if world_index is None:
         world_index = torch.arange(B, device=device)
-    res = geometry.resolution
-    grid_origin = torch.tensor(geometry.origin, dtype=torch.float64, device=device)
-    o = ((origins.to(torch.float64) - grid_origin) / res).contiguous()
-    d = directions.to(torch.float64).contiguous()
-    idx = world_index.to(device=device, dtype=torch.int32).contiguous()
-    t_end = (torch.as_tensor(max_range, dtype=torch.float64, device=device) / res).expand(B, R).contiguous()
-    if start is None:
-        t_begin = torch.zeros(B, R, dtype=torch.float64, device=device)
-    else:
-        t_begin = (start.to(device=device, dtype=torch.float64) / res).expand(B, R).contiguous()
-    out_t = torch.empty(B, R, dtype=torch.float64, device=device)
-    out_label = torch.empty(B, R, dtype=torch.int32, device=device)
-    counts = torch.zeros(B, 4, dtype=torch.int32, device=device)
-    words = world.view(torch.int32)
     use_atomics = device.type == "cuda" if atomic is None else atomic
-    nx, ny, nz = geometry.shape
-
     if mark and device.type != "cuda" and world_index.numel() != torch.unique(world_index).numel():
         # CPU chunks run in parallel threads and Warp's CPU atomics are not thread-safe.
         raise ValueError("mark=True needs a world row per environment (world_index must be unique)")
     kernel = _KERNELS[("mark", bool(use_atomics)) if mark else ("cast", False)]
-    _launch(
-        kernel,
-        B,
-        R,
-        device,
-        lambda lo, hi: [
-            wp.from_torch(words),
-            wp.from_torch(world),
-            wp.from_torch(world[:1, :4]),  # ROI codes: used in "miss" mode only
-            wp.from_torch(idx[lo:hi]),
-            wp.from_torch(o[lo:hi]),
-            wp.from_torch(d[lo:hi]),
-            wp.from_torch(t_begin[lo:hi]),
-            wp.from_torch(t_end[lo:hi]),
-            nx,
-            ny,
-            nz,
-            wp.from_torch(out_t[lo:hi]),
-            wp.from_torch(out_label[lo:hi]),
-            wp.from_torch(counts[lo:hi]),
-        ],
+    # The ROI-code argument is read in "miss" mode only; any uint8 array fills the slot.
+    out_t, out_label, counts = _traverse(
+        kernel, world, world[:1, :4], world_index, geometry, origins, directions, start, max_range
     )
-
-    distance = torch.where(out_t >= _FAR, torch.full_like(out_t, float("inf")), out_t * res)
+    distance = torch.where(out_t >= _FAR, torch.full_like(out_t, float("inf")), out_t * geometry.resolution)
     return CastResult(distance=distance, label=out_label.to(torch.uint8), new_counts=counts.to(torch.int64))
 
 
@@ -440,44 +465,14 @@ def apply_misses(
     """
     _ensure_warp()
     device = directions.device
-    B, R, _ = directions.shape
+    B = directions.shape[0]
     for name, codes in (("occupancy", occupancy), ("roi", roi)):
         if codes.dtype != torch.uint8 or codes.shape[0] != B or codes.shape[1] % 4 or not codes.is_contiguous():
             raise ValueError(f"{name} must be a contiguous (B, N) uint8 tensor with N a multiple of 4")
-    res = geometry.resolution
-    grid_origin = torch.tensor(geometry.origin, dtype=torch.float64, device=device)
-    o = ((origins.to(torch.float64) - grid_origin) / res).contiguous()
-    d = directions.to(torch.float64).contiguous()
-    t_end = (length.to(device=device, dtype=torch.float64) / res).expand(B, R).contiguous()
-    t_begin = torch.zeros(B, R, dtype=torch.float64, device=device)
-    idx = torch.arange(B, dtype=torch.int32, device=device)
-    out_t = torch.empty(B, R, dtype=torch.float64, device=device)
-    out_label = torch.empty(B, R, dtype=torch.int32, device=device)
-    counts = torch.zeros(B, 4, dtype=torch.int32, device=device)
     use_atomics = device.type == "cuda" if atomic is None else atomic
-    words = occupancy.view(torch.int32)
-    nx, ny, nz = geometry.shape
-    _launch(
-        _KERNELS[("miss", bool(use_atomics))],
-        B,
-        R,
-        device,
-        lambda lo, hi: [
-            wp.from_torch(words),
-            wp.from_torch(occupancy),
-            wp.from_torch(roi),
-            wp.from_torch(idx[lo:hi]),
-            wp.from_torch(o[lo:hi]),
-            wp.from_torch(d[lo:hi]),
-            wp.from_torch(t_begin[lo:hi]),
-            wp.from_torch(t_end[lo:hi]),
-            nx,
-            ny,
-            nz,
-            wp.from_torch(out_t[lo:hi]),
-            wp.from_torch(out_label[lo:hi]),
-            wp.from_torch(counts[lo:hi]),
-        ],
+    env = torch.arange(B, device=device)
+    _, _, counts = _traverse(
+        _KERNELS[("miss", bool(use_atomics))], occupancy, roi, env, geometry, origins, directions, None, length
     )
     return counts.to(torch.int64)
 
