@@ -2,7 +2,21 @@
 
 The package is layered (see ``DESIGN.md``): ``world`` <- ``scene`` <- ``sensor`` <- ...;
 a module imports only from the layers below it, and nothing below the entry points
-imports Hydra.
+imports Hydra. ``vpp.make_env`` builds the transformed environment (imported on first use,
+so ``import vpp`` stays light).
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 __version__ = "0.1.0"
+__all__ = ["make_env"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "make_env":
+        from vpp.make import make_env
+
+        return make_env
+    raise AttributeError(f"module 'vpp' has no attribute {name!r}")

@@ -2,8 +2,8 @@
 
 from vpp.sensor.camera import PinholeCamera, rotation_from_ypr, world_rays
 from vpp.sensor.depth_camera import DepthCamera, Scan, integrate_points, integrate_points_reference
-from vpp.sensor.kernels import CastResult, apply_misses, cast_rays, pack_labels
-from vpp.sensor.traversal import Traversal, traverse
+from vpp.sensor.kernels import CastResult, apply_misses, cast_rays, pack_labels, segment_histogram
+from vpp.sensor.traversal import Traversal, segment_histogram_reference, traverse
 
 __all__ = [
     "CastResult",
@@ -17,6 +17,8 @@ __all__ = [
     "integrate_points_reference",
     "pack_labels",
     "rotation_from_ypr",
+    "segment_histogram",
+    "segment_histogram_reference",
     "traverse",
     "world_rays",
 ]

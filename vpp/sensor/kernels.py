@@ -18,6 +18,11 @@ in parallel, so the flag is set with an atomic OR on the 32-bit word holding the
 whose returned old value says which ray was first; on the CPU one thread walks all rays of
 an environment and a plain store suffices. The kernel is specialised for both choices
 (``wp.static``), so neither is decided per cell.
+
+A second kernel, :func:`segment_histogram`, walks the same rays to a fixed distance
+without stopping and counts the belief labels of the cells passed per distance segment
+(the egocentric observation map of :mod:`vpp.transforms.observation_map`). It writes
+only its own ray's row, so it needs no atomics on either device.
 """
 
 from __future__ import annotations
@@ -75,6 +80,25 @@ def _clip_to_slab(span: wp.vec2d, o: wp.float64, d: wp.float64, n: int) -> wp.ve
     elif o < zero or o >= wp.float64(n):
         t1 = -wp.float64(1.0)
     return wp.vec2d(t0, t1)
+
+
+@wp.func
+def _axis_walk(i: int, o: wp.float64, d: wp.float64) -> wp.vec3d:
+    """Amanatides-Woo set-up of one axis for a ray in cell ``i`` at ``o + t d``.
+
+    Returns (step, t of the next boundary, t between boundaries) with step +-1; an axis the
+    ray does not move along never has a boundary ahead (``_FAR``).
+    """
+    zero = wp.float64(0.0)
+    step = wp.float64(1.0)
+    if d < zero:
+        step = wp.float64(-1.0)
+    t_next = wp.float64(_FAR)
+    t_delta = wp.float64(_FAR)
+    if d != zero:
+        t_next = (wp.float64(i) + wp.max(step, zero) - o) / d
+        t_delta = wp.abs(wp.float64(1.0) / d)
+    return wp.vec3d(step, t_next, t_delta)
 
 
 @wp.func
@@ -137,7 +161,6 @@ def _make_kernel(mode: str, atomic: bool):
         dx = dirs[b, r, 0]
         dy = dirs[b, r, 1]
         dz = dirs[b, r, 2]
-        zero = wp.float64(0.0)
         far = wp.float64(_FAR)
         out_t[b, r] = far
         out_label[b, r] = 0
@@ -155,30 +178,18 @@ def _make_kernel(mode: str, atomic: bool):
         ix = wp.clamp(int(wp.floor(ox + t0 * dx)), 0, nx - 1)
         iy = wp.clamp(int(wp.floor(oy + t0 * dy)), 0, ny - 1)
         iz = wp.clamp(int(wp.floor(oz + t0 * dz)), 0, nz - 1)
-        sx = 1
-        sy = 1
-        sz = 1
-        tnx = far
-        tny = far
-        tnz = far
-        tdx = far
-        tdy = far
-        tdz = far
-        if dx < zero:
-            sx = -1
-        if dy < zero:
-            sy = -1
-        if dz < zero:
-            sz = -1
-        if dx != zero:
-            tnx = (wp.float64(ix + wp.max(sx, 0)) - ox) / dx
-            tdx = wp.abs(wp.float64(1.0) / dx)
-        if dy != zero:
-            tny = (wp.float64(iy + wp.max(sy, 0)) - oy) / dy
-            tdy = wp.abs(wp.float64(1.0) / dy)
-        if dz != zero:
-            tnz = (wp.float64(iz + wp.max(sz, 0)) - oz) / dz
-            tdz = wp.abs(wp.float64(1.0) / dz)
+        wx = _axis_walk(ix, ox, dx)
+        wy = _axis_walk(iy, oy, dy)
+        wz = _axis_walk(iz, oz, dz)
+        sx = int(wx[0])
+        sy = int(wy[0])
+        sz = int(wz[0])
+        tnx = wx[1]
+        tny = wy[1]
+        tnz = wz[1]
+        tdx = wx[2]
+        tdy = wy[2]
+        tdz = wz[2]
 
         # The flat index moves by a fixed stride per axis step.
         flat = (ix * ny + iy) * nz + iz
@@ -270,6 +281,115 @@ def _make_kernel(mode: str, atomic: bool):
 
 
 _KERNELS = {(mode, atomic): _make_kernel(mode, atomic) for mode in ("cast", "mark", "miss") for atomic in (False, True)}
+
+
+def _make_histogram_kernel(codes: bool):
+    """The segment-histogram kernel, specialised for how a cell's label is read.
+
+    ``codes``: the cells are a probabilistic belief's occupancy codes, with ROI codes
+    beside them (label as :func:`_code_label`); otherwise a packed ideal world (label
+    where the known flag is set, else unknown). The walk is :func:`_make_kernel`'s, from
+    ``t = 0`` to ``t_max`` and never stopping; each cell passed adds one to
+    ``out[b, r, segment, label]``, the segment being that of the midpoint of the ray's
+    interval inside the cell (in metres, ``floor(mid / seg_len)``, clamped).
+    """
+
+    @wp.kernel(module="unique")
+    def histogram(
+        cells: wp.array2d(dtype=wp.uint8),
+        roi_codes: wp.array2d(dtype=wp.uint8),
+        origins: wp.array2d(dtype=wp.float64),
+        dirs: wp.array3d(dtype=wp.float64),
+        t_max: wp.float64,
+        res: wp.float64,
+        seg_len: wp.float64,
+        segments: int,
+        nx: int,
+        ny: int,
+        nz: int,
+        out: wp.array4d(dtype=wp.int32),
+    ):
+        b, r = wp.tid()
+        ox = origins[b, 0]
+        oy = origins[b, 1]
+        oz = origins[b, 2]
+        dx = dirs[b, r, 0]
+        dy = dirs[b, r, 1]
+        dz = dirs[b, r, 2]
+        zero = wp.float64(0.0)
+        half = wp.float64(0.5)
+
+        span = wp.vec2d(zero, t_max)
+        span = _clip_to_slab(span, ox, dx, nx)
+        span = _clip_to_slab(span, oy, dy, ny)
+        span = _clip_to_slab(span, oz, dz, nz)
+        t0 = span[0]
+        t1 = span[1]
+        if not (t0 < t1):
+            return
+
+        ix = wp.clamp(int(wp.floor(ox + t0 * dx)), 0, nx - 1)
+        iy = wp.clamp(int(wp.floor(oy + t0 * dy)), 0, ny - 1)
+        iz = wp.clamp(int(wp.floor(oz + t0 * dz)), 0, nz - 1)
+        wx = _axis_walk(ix, ox, dx)
+        wy = _axis_walk(iy, oy, dy)
+        wz = _axis_walk(iz, oz, dz)
+        sx = int(wx[0])
+        sy = int(wy[0])
+        sz = int(wz[0])
+        tnx = wx[1]
+        tny = wy[1]
+        tnz = wz[1]
+        tdx = wx[2]
+        tdy = wy[2]
+        tdz = wz[2]
+
+        flat = (ix * ny + iy) * nz + iz
+        stride_x = sx * ny * nz
+        stride_y = sy * nz
+        t = t0
+        while True:
+            # The ray leaves this cell at the nearest boundary, or ends inside it.
+            t_exit = wp.min(wp.min(tnx, wp.min(tny, tnz)), t1)
+            mid = half * (t * res + t_exit * res)
+            seg = wp.clamp(int(wp.floor(mid / seg_len)), 0, segments - 1)
+            value = int(cells[b, flat])
+            label = wp.int32(0)
+            if wp.static(codes):  # specialised at compile time
+                label = _code_label(value, int(roi_codes[b, flat]))
+            if wp.static(not codes):  # noqa: SIM102 (alone, so Warp drops the branch at compile time)
+                if value >= KNOWN_BIT:
+                    label = value & LABEL_MASK
+            out[b, r, seg, label] = out[b, r, seg, label] + 1
+            # Step to the next cell across the nearest boundary (lowest axis on ties).
+            if tnx <= tny and tnx <= tnz:
+                t = tnx
+                ix += sx
+                flat += stride_x
+                tnx += tdx
+                if ix < 0 or ix >= nx:
+                    break
+            elif tny <= tnz:
+                t = tny
+                iy += sy
+                flat += stride_y
+                tny += tdy
+                if iy < 0 or iy >= ny:
+                    break
+            else:
+                t = tnz
+                iz += sz
+                flat += sz
+                tnz += tdz
+                if iz < 0 or iz >= nz:
+                    break
+            if not (t < t1):
+                break
+
+    return histogram
+
+
+_HISTOGRAM_KERNELS = {codes: _make_histogram_kernel(codes) for codes in (False, True)}
 
 
 @dataclass
@@ -475,6 +595,84 @@ def apply_misses(
         _KERNELS[("miss", bool(use_atomics))], occupancy, roi, env, geometry, origins, directions, None, length
     )
     return counts.to(torch.int64)
+
+
+def segment_histogram(
+    cells: torch.Tensor,
+    geometry: GridGeometry,
+    origins: torch.Tensor,
+    directions: torch.Tensor,
+    max_distance: float,
+    segments: int,
+    *,
+    roi_codes: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Count the belief labels of the cells each ray passes, per distance segment.
+
+    Each ray walks exactly from its origin to ``max_distance`` (the part inside the grid),
+    through solid cells too. ``[0, max_distance)`` is cut into ``segments`` equal
+    segments; a cell passed counts once, under its label, in the segment holding the
+    midpoint of the ray's interval inside it (a cell straddling two segments goes to one).
+
+    Args:
+        cells: ``(B, N)`` uint8, contiguous, ``N`` covering the grid: a packed ideal world
+            (label where the known flag is set, unknown elsewhere) or, with ``roi_codes``,
+            a probabilistic belief's occupancy codes.
+        geometry: the grid.
+        origins: ``(B, 3)`` ray origins in metres.
+        directions: ``(B, R, 3)`` unit directions.
+        max_distance: where every ray ends, metres (> 0).
+        segments: number of distance segments ``D`` (>= 1).
+        roi_codes: ``(B, N)`` uint8 ROI codes beside probabilistic ``cells``.
+
+    Returns:
+        ``(B, R, D, 4)`` int32 cell counts by segment and label code (0 unknown, 1 free,
+        2 occupied, 3 ROI); all zero where a segment lies outside the grid.
+    """
+    _ensure_warp()
+    device = directions.device
+    B, R, _ = directions.shape
+    if not (max_distance > 0 and segments >= 1):
+        raise ValueError(f"segment_histogram needs max_distance > 0 and segments >= 1, got {max_distance}, {segments}")
+    named = [("cells", cells)] + ([] if roi_codes is None else [("roi_codes", roi_codes)])
+    for name, codes in named:
+        if codes.dtype != torch.uint8 or codes.dim() != 2 or codes.shape[0] != B or not codes.is_contiguous():
+            raise ValueError(f"{name} must be a contiguous (B, N) uint8 tensor, one row per environment")
+        if codes.shape[1] < geometry.num_cells:
+            raise ValueError(f"{name} holds {codes.shape[1]} cells, the grid needs {geometry.num_cells}")
+        if codes.device != device:
+            raise ValueError(f"{name} is on {codes.device} but the rays are on {device}")
+    res = geometry.resolution
+    grid_origin = torch.tensor(geometry.origin, dtype=torch.float64, device=device)
+    o = ((origins.to(device=device, dtype=torch.float64) - grid_origin) / res).contiguous()
+    d = directions.to(torch.float64).contiguous()
+    roi = cells[:, :4] if roi_codes is None else roi_codes  # read with codes only; any uint8 array fills the slot
+    out = torch.zeros(B, R, segments, 4, dtype=torch.int32, device=device)
+    # The same float64 numbers as the torch reference, so both bin every cell alike.
+    t_max = float(max_distance) / res
+    seg_len = float(max_distance) / int(segments)
+    nx, ny, nz = geometry.shape
+    _launch(
+        _HISTOGRAM_KERNELS[roi_codes is not None],
+        B,
+        R,
+        device,
+        lambda lo, hi: [
+            wp.from_torch(cells[lo:hi]),
+            wp.from_torch(roi[lo:hi]),
+            wp.from_torch(o[lo:hi]),
+            wp.from_torch(d[lo:hi]),
+            t_max,
+            res,
+            seg_len,
+            int(segments),
+            nx,
+            ny,
+            nz,
+            wp.from_torch(out[lo:hi]),
+        ],
+    )
+    return out
 
 
 def pack_labels(labels: torch.Tensor) -> torch.Tensor:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
+from vpp.world.belief import KNOWN_BIT, LABEL_MASK, labels_from_codes
 from vpp.world.grid import GridGeometry
 
 _INF = float("inf")
@@ -36,6 +37,8 @@ class Traversal:
         ray: ``(N,)`` ray index within its environment.
         flat: ``(N,)`` flat cell index (``GridGeometry.flat_index``).
         t_enter: ``(N,)`` distance (metres) along the ray where it enters the cell.
+        t_exit: ``(N,)`` distance where it leaves the cell or its segment ends, whichever
+            comes first (for a stopping cell: where it would have left it).
         hit_flat: ``(B, R)`` flat index of the cell where the ray stopped on ``stop``, -1 if none.
         hit_distance: ``(B, R)`` entry distance of that cell, ``inf`` if none.
 
@@ -46,6 +49,7 @@ class Traversal:
     ray: torch.Tensor
     flat: torch.Tensor
     t_enter: torch.Tensor
+    t_exit: torch.Tensor
     hit_flat: torch.Tensor
     hit_distance: torch.Tensor
 
@@ -124,7 +128,7 @@ def traverse(
     t_cur = t0.clone()
     hit_flat = torch.full((B * R,), -1, dtype=torch.long, device=device)
     hit_t = torch.full((B * R,), _INF, dtype=torch.float64, device=device)
-    out_rays, out_flat, out_t = [], [], []
+    out_rays, out_flat, out_t, out_exit = [], [], [], []
     while active.numel() > 0:
         c = cell[active]
         flat = (c[:, 0] * geometry.shape[1] + c[:, 1]) * geometry.shape[2] + c[:, 2]
@@ -141,6 +145,7 @@ def traverse(
         tn = t_next[active]
         axis = torch.argmin(tn, dim=-1)
         t_new = tn.gather(1, axis.unsqueeze(1)).squeeze(1)
+        out_exit.append(torch.minimum(t_new, t1[active]))
         rows = torch.arange(active.numel(), device=device)
         c[rows, axis] += step[active][rows, axis]
         tn[rows, axis] += t_delta[active][rows, axis]
@@ -152,11 +157,43 @@ def traverse(
         active = active[keep]
 
     rays = torch.cat(out_rays) if out_rays else torch.zeros(0, dtype=torch.long, device=device)
+    no_t = torch.zeros(0, dtype=torch.float64, device=device)
     return Traversal(
         env=env_of_ray[rays],
         ray=ray_of_ray[rays],
         flat=torch.cat(out_flat) if out_flat else torch.zeros(0, dtype=torch.long, device=device),
-        t_enter=(torch.cat(out_t) * res) if out_t else torch.zeros(0, dtype=torch.float64, device=device),
+        t_enter=(torch.cat(out_t) * res) if out_t else no_t,
+        t_exit=(torch.cat(out_exit) * res) if out_exit else no_t,
         hit_flat=hit_flat.reshape(B, R),
         hit_distance=(hit_t * res).reshape(B, R),
     )
+
+
+def segment_histogram_reference(
+    cells: torch.Tensor,
+    geometry: GridGeometry,
+    origins: torch.Tensor,
+    directions: torch.Tensor,
+    max_distance: float,
+    segments: int,
+    *,
+    roi_codes: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """:func:`vpp.sensor.kernels.segment_histogram` in plain torch: the oracle for its tests.
+
+    Every cell each ray passes within ``max_distance`` (no stopping at solid cells) is
+    counted under its belief label, in the distance segment holding the midpoint of the
+    ray's interval inside the cell. Same arguments and result as the kernel.
+    """
+    B, R, _ = directions.shape
+    t = traverse(geometry, origins.unsqueeze(1), directions, max_distance)
+    value = cells[t.env, t.flat]
+    if roi_codes is None:
+        label = torch.where(value >= KNOWN_BIT, value & LABEL_MASK, torch.zeros_like(value))
+    else:
+        label = labels_from_codes(value, roi_codes[t.env, t.flat])
+    mid = 0.5 * (t.t_enter + t.t_exit)
+    seg = torch.floor(mid / (max_distance / segments)).long().clamp(0, segments - 1)
+    key = ((t.env * R + t.ray) * segments + seg) * 4 + label.long()
+    counts = torch.bincount(key, minlength=B * R * segments * 4)
+    return counts.reshape(B, R, segments, 4).to(torch.int32)

@@ -216,6 +216,30 @@ class BeliefMap:
         self.world[rows, :n] = labels.expand(rows.numel(), n)
         self.world[rows, n:] = 0
 
+    def rows(self, index: torch.Tensor) -> BeliefMap:
+        """A new belief holding a copy of the environments ``index`` (1-D, in order).
+
+        With :meth:`set_rows` this updates a subset of environments (e.g. the first view
+        after a partial reset) with functions that work on whole beliefs.
+        """
+        index = index.to(self.device).reshape(-1)
+        out = BeliefMap.__new__(BeliefMap)
+        out.geometry, out.batch_size, out.mode, out.device = self.geometry, int(index.numel()), self.mode, self.device
+        for name in self._storage_names():
+            setattr(out, name, getattr(self, name)[index].contiguous())
+        return out
+
+    def set_rows(self, index: torch.Tensor, other: BeliefMap) -> None:
+        """Write ``other`` (as made by :meth:`rows`) back into the environments ``index``."""
+        if other.mode != self.mode or other.geometry != self.geometry or other.batch_size != index.numel():
+            raise ValueError("set_rows needs a belief of the same mode and grid with one row per index")
+        index = index.to(self.device).reshape(-1)
+        for name in self._storage_names():
+            getattr(self, name)[index] = getattr(other, name)
+
+    def _storage_names(self) -> tuple[str, ...]:
+        return ("world",) if self.mode == "ideal" else ("occupancy", "roi")
+
     def labels(self) -> torch.Tensor:
         """Belief labels ``(B, X, Y, Z)`` uint8 (a new tensor)."""
         n = self.geometry.num_cells

@@ -1,0 +1,127 @@
+"""Which scene an episode plays in, and what is measured on it.
+
+A :class:`SceneSampler` turns the env's random stream into scenes: a fresh random layout
+per episode (the default, as the paper trains), one fixed scene for every episode (the
+paper's greenhouse case), or a pool of ``scene_pool`` layouts drawn again and again (the
+same variety over a long run at a fraction of the cost). Each drawn scene comes as an
+:class:`EpisodeScene`: the true labels, the plant collision boxes and the coverage
+targets, of all cells and of the observable ones.
+
+The observable cells (:func:`vpp.sensor.observability.observable_cells`) take about 2 s
+for the default world, far more than building the scene itself (10 to 200 ms), so the
+sampler keeps them for the last ``cache_size`` scene seeds as compact index lists, not as
+grids; a scene drawn again costs only its rebuild.
+
+>>> from vpp.scene import SceneConfig
+>>> sampler = SceneSampler(SceneConfig(world_size=(1.5, 1.5, 1.0), resolution=0.05, num_plants=1), fixed_seed=3)
+>>> a = sampler.draw(torch.Generator().manual_seed(0))
+>>> b = sampler.draw(torch.Generator().manual_seed(1))
+>>> a.seed == b.seed == 3
+True
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import torch
+
+from vpp.scene.layout import Scene, SceneConfig, make_scene
+from vpp.sensor.observability import ObservabilityConfig, observable_cells
+from vpp.world.labels import Label
+
+__all__ = ["EpisodeScene", "SceneSampler"]
+
+_SEED_RANGE = 2**31 - 1
+
+
+@dataclass
+class EpisodeScene:
+    """One drawn scene with what an episode in it needs.
+
+    Attributes:
+        seed: the scene seed (``make_scene(config, seed)`` rebuilds it).
+        scene: the scene (ground truth, plants, fruits).
+        roi, occupied: flat indices of the true ROI and occupied (not ROI) cells.
+        roi_observable, occupied_observable: those of them some camera pose can see.
+    """
+
+    seed: int
+    scene: Scene
+    roi: torch.Tensor
+    occupied: torch.Tensor
+    roi_observable: torch.Tensor
+    occupied_observable: torch.Tensor
+
+
+class SceneSampler:
+    """Draws scenes for episodes.
+
+    Args:
+        config: how scenes are built.
+        fixed_seed: if given, every draw is this one scene.
+        pool: if given (and no ``fixed_seed``), draws come from the seeds ``pool_base ..
+            pool_base + pool - 1``; otherwise each draw is a fresh random seed.
+        pool_base: first seed of the pool.
+        observability: how observable cells are found (its ``max_range`` should be the
+            camera's).
+        cache_size: scene seeds whose observable cells are kept.
+    """
+
+    def __init__(
+        self,
+        config: SceneConfig,
+        fixed_seed: int | None = None,
+        pool: int | None = None,
+        pool_base: int = 0,
+        observability: ObservabilityConfig | None = None,
+        cache_size: int = 64,
+    ) -> None:
+        if pool is not None and pool < 1:
+            raise ValueError(f"scene_pool must be >= 1 or None, got {pool!r}")
+        self.config = config
+        self.fixed_seed = fixed_seed
+        self.pool = pool
+        self.pool_base = int(pool_base)
+        self.observability = observability or ObservabilityConfig()
+        self.cache_size = int(cache_size)
+        self._targets: OrderedDict[int, tuple[torch.Tensor, ...]] = OrderedDict()
+        self._last: EpisodeScene | None = None  # a fixed scene is built once
+
+    def next_seed(self, generator: torch.Generator) -> int:
+        """The seed of the next scene, drawn from ``generator``."""
+        if self.fixed_seed is not None:
+            return int(self.fixed_seed)
+        if self.pool is not None:
+            return self.pool_base + int(torch.randint(self.pool, (1,), generator=generator))
+        return int(torch.randint(_SEED_RANGE, (1,), generator=generator))
+
+    def draw(self, generator: torch.Generator) -> EpisodeScene:
+        """The next episode's scene."""
+        return self.build(self.next_seed(generator))
+
+    def build(self, seed: int) -> EpisodeScene:
+        """The scene of ``seed`` with its coverage targets (cached per seed)."""
+        if self._last is not None and self._last.seed == seed:
+            return self._last
+        scene = make_scene(self.config, seed)
+        if seed in self._targets:
+            self._targets.move_to_end(seed)
+            targets = self._targets[seed]
+        else:
+            targets = self._compute_targets(scene)
+            self._targets[seed] = targets
+            while len(self._targets) > self.cache_size:
+                self._targets.popitem(last=False)
+        episode = EpisodeScene(seed, scene, *targets)
+        self._last = episode
+        return episode
+
+    def _compute_targets(self, scene: Scene) -> tuple[torch.Tensor, ...]:
+        labels = scene.ground_truth.labels.reshape(-1)
+        observable = observable_cells(scene, self.observability, use_cache=False).reshape(-1)
+        roi, occupied = labels == Label.ROI, labels == Label.OCCUPIED
+        return tuple(
+            torch.nonzero(mask).squeeze(-1) for mask in (roi, occupied, roi & observable, occupied & observable)
+        )

@@ -1,0 +1,165 @@
+"""Factories: the whole transformed environment from plain arguments.
+
+:func:`make_env` is what the Hydra entry points, the tests and a notebook all call. Its
+keyword arguments are the keys of ``conf/env/p3d.yaml`` plus the ``scene``, ``sensor`` and
+``reward`` groups, each given as the group's dict (an ``_target_`` entry is accepted and
+ignored), as the object it describes, or left out for the defaults.
+
+>>> env = make_env(num_envs=2, scene={"world_size": [1.5, 1.5, 1.0], "resolution": 0.05, "num_plants": 1})
+>>> td = env.reset()
+>>> td["observation_map"].shape, td["pose_history"].shape
+(torch.Size([2, 20, 18, 36]), torch.Size([2, 5, 6]))
+>>> "belief" in td.keys()  # the grid stays inside the env
+False
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+from torchrl.envs import (
+    Compose,
+    ExcludeTransform,
+    InitTracker,
+    RemoveEmptySpecs,
+    RewardSum,
+    StepCounter,
+    TransformedEnv,
+)
+
+from vpp.envs.actions import ActionSet
+from vpp.envs.p3d import P3DEnv
+from vpp.scene.layout import SceneConfig
+from vpp.sensor.camera import PinholeCamera
+from vpp.sensor.depth_camera import DepthCamera
+from vpp.transforms.observation_map import ObservationMap
+from vpp.transforms.pose_history import PoseHistory
+from vpp.transforms.reward import ExplorationReward
+from vpp.transforms.visit_map import VisitMap
+
+__all__ = ["PAPER_REWARD", "make_env"]
+
+#: The paper's reward weights: R = 200 N_roi + 1 N_occ + 100 N_visit.
+PAPER_REWARD: dict[str, Any] = {"terms": {"roi": 200.0, "occupied": 1.0, "visit": 100.0}, "scale": 1.0}
+
+
+def _plain(value: Mapping[str, Any] | None, what: str) -> dict[str, Any]:
+    """A config dict without Hydra's ``_target_``; names the group on a wrong type."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ValueError(f"make_env: {what} must be a mapping (a config group), got {type(value).__name__}")
+    return {k: v for k, v in value.items() if k != "_target_"}
+
+
+def _scene(scene: SceneConfig | Mapping[str, Any] | None) -> SceneConfig:
+    if isinstance(scene, SceneConfig):
+        return scene
+    fields = _plain(scene, "scene")
+    for key in ("world_size", "plants", "plant_weights"):
+        if isinstance(fields.get(key), list | tuple):
+            fields[key] = tuple(fields[key])
+    try:
+        return SceneConfig(**fields)
+    except TypeError as error:
+        raise ValueError(f"make_env: bad scene config {fields}: {error}") from error
+
+
+def _sensor(sensor: Mapping[str, Any] | None) -> tuple[DepthCamera, str]:
+    fields = _plain(sensor, "sensor")
+    unknown = set(fields) - {"camera", "depth_noise_std", "belief_mode"}
+    if unknown:
+        expected = "camera, depth_noise_std, belief_mode"
+        raise ValueError(f"make_env: unknown sensor keys {sorted(unknown)} (expected {expected})")
+    camera = fields.get("camera")
+    if not isinstance(camera, PinholeCamera):
+        try:
+            camera = PinholeCamera(**_plain(camera, "sensor.camera"))
+        except TypeError as error:
+            raise ValueError(f"make_env: bad sensor.camera config {camera}: {error}") from error
+    return DepthCamera(camera, float(fields.get("depth_noise_std", 0.0))), str(fields.get("belief_mode", "ideal"))
+
+
+def _actions(actions: ActionSet | Mapping[str, Any] | None) -> ActionSet:
+    if isinstance(actions, ActionSet):
+        return actions
+    fields = _plain(actions, "actions")
+    try:
+        return ActionSet.standard(**fields)
+    except TypeError as error:
+        raise ValueError(f"make_env: bad actions config {fields}: {error}") from error
+
+
+def make_env(
+    num_envs: int = 1,
+    device: torch.device | str = "cpu",
+    *,
+    seed: int = 0,
+    scene: SceneConfig | Mapping[str, Any] | None = None,
+    sensor: Mapping[str, Any] | None = None,
+    reward: Mapping[str, Any] | None = None,
+    actions: ActionSet | Mapping[str, Any] | None = None,
+    fixed_scene: bool = False,
+    scene_seed: int | None = None,
+    scene_pool: int | None = None,
+    workspace_margin: float = 0.05,
+    max_steps: int | None = 300,
+    pose_history: int = 5,
+    observation_map: Mapping[str, Any] | None = None,
+    visit_map: Mapping[str, Any] | None = None,
+) -> TransformedEnv:
+    """The P3D environment with the paper's observations and reward, as TorchRL transforms.
+
+    Args:
+        num_envs: batch size ``B``.
+        device: where everything lives.
+        seed: the env's seed (scenes, start poses, noise).
+        scene: :class:`~vpp.scene.SceneConfig` fields (``conf/scene/``).
+        sensor: ``camera`` (:class:`~vpp.sensor.PinholeCamera` fields),
+            ``depth_noise_std``, ``belief_mode`` (``conf/sensor/``).
+        reward: ``terms`` and ``scale`` of :class:`~vpp.transforms.ExplorationReward`
+            (``conf/reward/``; default: the paper's).
+        actions: :meth:`~vpp.envs.ActionSet.standard` arguments (``conf/env/actions/``).
+        fixed_scene, scene_seed, scene_pool, workspace_margin: see :class:`~vpp.envs.P3DEnv`.
+        max_steps: the episode's time limit (``truncated``); ``None`` for none.
+        pose_history: N, pose changes the network sees.
+        observation_map: :class:`~vpp.transforms.ObservationMap` arguments.
+        visit_map: :class:`~vpp.transforms.VisitMap` arguments.
+
+    Transform order: observation map (reads the belief), drop the belief, pose history,
+    visit map, reward, then TorchRL's ``StepCounter`` (truncation), ``RewardSum``
+    (``episode_reward``) and ``InitTracker`` (``is_init``).
+    """
+    camera, belief_mode = _sensor(sensor)
+    base = P3DEnv(
+        num_envs=num_envs,
+        scene=_scene(scene),
+        camera=camera,
+        belief_mode=belief_mode,  # type: ignore[arg-type]
+        actions=_actions(actions),
+        fixed_scene=fixed_scene,
+        scene_seed=scene_seed,
+        scene_pool=scene_pool,
+        workspace_margin=workspace_margin,
+        device=device,
+        seed=seed,
+    )
+    reward_fields = _plain(reward, "reward") or dict(PAPER_REWARD)
+    unknown = set(reward_fields) - {"terms", "scale"}
+    if unknown or "terms" not in reward_fields:
+        raise ValueError(f"make_env: reward needs 'terms' (and optional 'scale'), got keys {sorted(reward_fields)}")
+    transforms = Compose(
+        ObservationMap(base.geometry, **_plain(observation_map, "observation_map")),
+        # The belief grid (passed by reference) must not reach collectors or buffers.
+        ExcludeTransform(*[("belief", key) for key in base.observation_spec["belief"].keys(True, True)]),
+        RemoveEmptySpecs(),
+        PoseHistory(length=pose_history),
+        VisitMap(base.geometry, **_plain(visit_map, "visit_map")),
+        ExplorationReward(reward_fields["terms"], scale=float(reward_fields.get("scale", 1.0))),
+        StepCounter(max_steps=max_steps),
+        RewardSum(),
+        InitTracker(),
+    )
+    return TransformedEnv(base, transforms)
