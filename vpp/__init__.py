@@ -3,7 +3,8 @@
 The package is layered (see ``DESIGN.md``): ``world`` <- ``scene`` <- ``sensor`` <- ...;
 a module imports only from the layers below it, and nothing below the entry points
 imports Hydra. ``vpp.make_env`` builds the transformed environment (imported on first use,
-so ``import vpp`` stays light).
+so ``import vpp`` stays light). Importing vpp registers the gymnasium adapter as
+``"vpp/P3D-v0"`` (:mod:`vpp.gym`).
 """
 
 from __future__ import annotations
@@ -20,3 +21,13 @@ def __getattr__(name: str) -> Any:
 
         return make_env
     raise AttributeError(f"module 'vpp' has no attribute {name!r}")
+
+
+def _register_gymnasium() -> None:
+    import gymnasium  # light; the adapter itself (torch, torchrl) loads on gymnasium.make
+
+    if "vpp/P3D-v0" not in gymnasium.registry:
+        gymnasium.register("vpp/P3D-v0", entry_point="vpp.gym:P3DGymEnv")
+
+
+_register_gymnasium()

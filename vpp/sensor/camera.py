@@ -88,7 +88,7 @@ def rotation_from_ypr(ypr: torch.Tensor) -> torch.Tensor:
     axes in world coordinates, so ``R[..., :, 0]`` is the viewing direction.
 
     >>> R = rotation_from_ypr(torch.tensor([math.pi / 2, 0.0, 0.0]))
-    >>> [round(v, 6) for v in R[:, 0].tolist()]  # looking along +y
+    >>> [round(v, 6) + 0.0 for v in R[:, 0].tolist()]  # looking along +y
     [0.0, 1.0, 0.0]
     """
     yaw, pitch, roll = ypr.unbind(-1)
