@@ -23,7 +23,6 @@ from torchrl.envs import (
     Compose,
     ExcludeTransform,
     InitTracker,
-    RemoveEmptySpecs,
     RewardSum,
     StepCounter,
     TransformedEnv,
@@ -153,8 +152,7 @@ def make_env(
     transforms = Compose(
         ObservationMap(base.geometry, **_plain(observation_map, "observation_map")),
         # The belief grid (passed by reference) must not reach collectors or buffers.
-        ExcludeTransform(*[("belief", key) for key in base.observation_spec["belief"].keys(True, True)]),
-        RemoveEmptySpecs(),
+        ExcludeTransform("belief"),
         PoseHistory(length=pose_history),
         VisitMap(base.geometry, **_plain(visit_map, "visit_map")),
         ExplorationReward(reward_fields["terms"], scale=float(reward_fields.get("scale", 1.0))),

@@ -171,3 +171,25 @@ def test_bad_settings_name_the_value():
         vpp.make_env(scene=TINY_DICT, reward={"terms": {"nope": 1.0}})
     with pytest.raises(ValueError, match="sensor keys"):
         vpp.make_env(scene=TINY_DICT, sensor={"lens": 1})
+
+
+def test_coverage_outputs_match_the_belief_against_the_ground_truth():
+    from vpp.sensor.observability import observable_cells
+    from vpp.world import CoverageTargets
+
+    for mode in ("ideal", "probabilistic"):
+        env = P3DEnv(num_envs=2, scene=TINY, belief_mode=mode, seed=7)
+        td = env.rollout(6)
+        for b in range(2):
+            scene = env.episode_scene(b).scene
+            truth = scene.ground_truth.labels.unsqueeze(0)
+            observable = observable_cells(scene, env.sampler.observability, use_cache=False).unsqueeze(0)
+            row = env.belief.rows(torch.tensor([b]))
+            for suffix, targets in (
+                ("", CoverageTargets.from_ground_truth(truth)),
+                ("_observable", CoverageTargets.from_ground_truth(truth, observable)),
+            ):
+                expected = row.coverage(targets)
+                got = td["next", "coverage"][b, -1]
+                assert got["roi" + suffix].item() == pytest.approx(float(expected.roi[0]))
+                assert got["occupied" + suffix].item() == pytest.approx(float(expected.occupied[0]))

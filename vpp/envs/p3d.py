@@ -19,9 +19,10 @@ key                                     meaning
 ``coverage/roi``, ``coverage/occupied``  found share of all true ROI / occupied cells
 ``coverage/roi_observable``,            found share of the observable ones (the paper's measure)
 ``coverage/occupied_observable``
-``belief/world`` (ideal) or             the belief grid, **by reference** (no copy), for the
-``belief/occupancy``, ``belief/roi``    observation-map transform; :func:`vpp.make_env` drops it
-                                        before anything reaches a collector or replay buffer
+``belief``                              the :class:`~vpp.world.BeliefMap`, **by reference** (non-tensor
+                                        data, no copy), for the observation-map transform;
+                                        :func:`vpp.make_env` drops it before anything reaches a
+                                        collector or replay buffer
 ``reward`` (1)                          0 here; the reward transform writes the real one
 ``terminated``, ``done`` (1, bool)      every observable ROI cell has been found
 =====================================  ===========================================================
@@ -47,7 +48,7 @@ import math
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.data import Bounded, Categorical, Composite, NonTensor, Unbounded
 from torchrl.envs import EnvBase
 
 from vpp.envs.actions import ActionSet
@@ -57,7 +58,7 @@ from vpp.sensor.camera import PinholeCamera
 from vpp.sensor.depth_camera import DepthCamera
 from vpp.sensor.kernels import pack_labels
 from vpp.sensor.observability import ObservabilityConfig
-from vpp.world.belief import BeliefMap, CoverageTargets, Mode
+from vpp.world.belief import KNOWN_BIT, BeliefMap, Mode
 from vpp.world.grid import GridGeometry
 from vpp.world.labels import Label
 
@@ -151,15 +152,6 @@ class P3DEnv(EnvBase):
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
         B, dev = self.batch_size, self.device
-        n = self.belief.world.shape[1] if self.belief_mode == "ideal" else self.belief.occupancy.shape[1]
-        belief = (
-            {"world": Unbounded(shape=(*B, n), dtype=torch.uint8, device=dev)}
-            if self.belief_mode == "ideal"
-            else {
-                "occupancy": Unbounded(shape=(*B, n), dtype=torch.uint8, device=dev),
-                "roi": Unbounded(shape=(*B, n), dtype=torch.uint8, device=dev),
-            }
-        )
         count = Unbounded(shape=(*B, 1), dtype=torch.int64, device=dev)
         self.observation_spec = Composite(
             pose=Unbounded(shape=(*B, 6), dtype=torch.float32, device=dev),
@@ -172,7 +164,8 @@ class P3DEnv(EnvBase):
                 {k: Bounded(0.0, 1.0, shape=(*B, 1), dtype=torch.float32, device=dev) for k in COVERAGE_KEYS},
                 shape=B,
             ),
-            belief=Composite(belief, shape=B),
+            # The BeliefMap itself, by reference: a tensor spec would allocate bounds as big as the grid.
+            belief=NonTensor(shape=B, device=dev),
             shape=B,
         )
         self.action_spec = Categorical(len(self.actions), shape=B, dtype=torch.int64, device=dev)
@@ -202,28 +195,47 @@ class P3DEnv(EnvBase):
         return out
 
     def _start_episodes(self, rows: torch.Tensor) -> None:
-        episodes = [self.sampler.draw(self._generator) for _ in range(rows.numel())]
-        for r, episode in zip(rows.tolist(), episodes, strict=True):
+        for r in rows.tolist():
+            episode = self.sampler.draw(self._generator)
+            # One grid at a time into the belief (or the packed truth), then let it go.
+            truth = episode.scene.ground_truth.labels.to(self.device)
+            if self.belief_mode == "ideal":
+                self.belief.reset(truth, env_mask=self._mask(torch.tensor([r])))
+            else:
+                self.belief.reset(env_mask=self._mask(torch.tensor([r])))
+                self._truth[r] = pack_labels(truth.unsqueeze(0))[0]
+            del truth
+            episode.release()
             self._episodes[r] = episode
-        truths = torch.stack([e.scene.ground_truth.labels for e in episodes]).to(self.device)
-        if self.belief_mode == "ideal":
-            self.belief.reset(truths, env_mask=self._mask(rows))
-        else:
-            self.belief.reset(env_mask=self._mask(rows))
-            self._truth[rows] = pack_labels(truths)
-        del truths
         self._boxes = self._stack_boxes()
-        self._targets = {
-            name: _pad_rows([getattr(e, name) for e in self._episodes], self.device)  # type: ignore[union-attr]
-            for name in ("roi", "occupied", "roi_observable", "occupied_observable")
-        }
+        self._targets = self._stack_targets()
         self.pose[rows] = self._start_poses(rows)
-        # The first frame: scanned into a copy of the reset rows, so other envs are untouched.
-        part = self.belief.rows(rows)
-        self._scan(part, self.pose[rows], rows)
-        self.belief.set_rows(rows, part)
+        if rows.numel() == self.batch_size[0]:
+            self._scan(self.belief, self.pose, None)
+        else:
+            # The first frame of the reset rows only: scanned into a copy, so the other
+            # environments' beliefs are untouched.
+            part = self.belief.rows(rows)
+            self._scan(part, self.pose[rows], rows)
+            self.belief.set_rows(rows, part)
         for key in ("pose_delta", "new_roi", "new_occupied", "new_free", "collision"):
             self._last[key][rows] = 0
+
+    def _stack_targets(self) -> dict[str, torch.Tensor]:
+        """Per class: all target cells ``(B, K)`` (-1 padded), which are observable, totals."""
+        out = {}
+        for name in ("roi", "occupied"):
+            cells = [getattr(e, name) for e in self._episodes]  # type: ignore[union-attr]
+            seen = [torch.isin(c, getattr(e, name + "_observable")) for c, e in zip(cells, self._episodes, strict=True)]
+            padded = _pad_rows(cells, self.device)
+            observable = torch.zeros_like(padded, dtype=torch.bool)
+            for i, s in enumerate(seen):
+                observable[i, : s.numel()] = s.to(self.device)
+            out[name] = padded
+            out[name + "_is_observable"] = observable
+            out[name + "_total"] = (padded >= 0).sum(1)
+            out[name + "_observable_total"] = observable.sum(1)
+        return out
 
     def _mask(self, rows: torch.Tensor) -> torch.Tensor:
         mask = torch.zeros(self.batch_size[0], dtype=torch.bool, device=self.device)
@@ -231,7 +243,7 @@ class P3DEnv(EnvBase):
         return mask
 
     def _stack_boxes(self) -> torch.Tensor:
-        boxes = [e.scene.collision_boxes if e is not None else torch.zeros(0, 2, 3) for e in self._episodes]
+        boxes = [e.collision_boxes if e is not None else torch.zeros(0, 2, 3) for e in self._episodes]
         width = max(b.shape[0] for b in boxes)
         # Padding boxes are empty (min above max), so nothing is ever inside them.
         out = torch.full((len(boxes), width, 2, 3), 0.0, dtype=torch.float64)
@@ -306,14 +318,25 @@ class P3DEnv(EnvBase):
         }
 
     def _coverage_counts(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """Per coverage key: (found, total) ``(B,)`` of the ROI or occupied targets."""
+        """Per coverage key: (found, total) ``(B,)`` of the ROI or occupied targets.
+
+        One gather per class over all its true cells, split into the observable ones by a
+        mask made at reset. In ``ideal`` mode a target cell is found once it is known (it
+        then has its true label); in ``probabilistic`` mode its belief label must match.
+        """
         out = {}
-        for suffix in ("", "_observable"):
-            cov = self.belief.coverage(
-                CoverageTargets(roi=self._targets["roi" + suffix], occupied=self._targets["occupied" + suffix])
-            )
-            out["roi" + suffix] = (cov.roi_found, cov.roi_total)
-            out["occupied" + suffix] = (cov.occupied_found, cov.occupied_total)
+        for name, wanted in (("roi", Label.ROI), ("occupied", Label.OCCUPIED)):
+            cells = self._targets[name]
+            valid = cells >= 0
+            if self.belief_mode == "ideal":
+                found = torch.gather(self.belief.world, 1, cells.clamp(min=0)) >= KNOWN_BIT
+            else:
+                labels = self.belief.labels_at(cells)
+                found = labels == wanted if wanted == Label.ROI else labels >= wanted
+            found &= valid
+            out[name] = (found.sum(1), self._targets[name + "_total"])
+            observable = found & self._targets[name + "_is_observable"]
+            out[name + "_observable"] = (observable.sum(1), self._targets[name + "_observable_total"])
         return out
 
     def _outputs(
@@ -325,16 +348,11 @@ class P3DEnv(EnvBase):
             k: (found.to(torch.float32) / total.clamp(min=1).to(torch.float32)).unsqueeze(-1)
             for k, (found, total) in coverage.items()
         }
-        if self.belief_mode == "ideal":
-            belief = {"world": self.belief.world}
-        else:
-            belief = {"occupancy": self.belief.occupancy, "roi": self.belief.roi}
-        return TensorDict(
+        out = TensorDict(
             {
                 "pose": self.pose.to(torch.float32),
                 **{k: v.clone() for k, v in self._last.items()},
                 "coverage": TensorDict(ratios, batch_size=B),
-                "belief": TensorDict(belief, batch_size=B),
                 "reward": torch.zeros(*B, 1, dtype=torch.float32, device=self.device),
                 "done": done.clone(),
                 "terminated": done.clone(),
@@ -343,6 +361,8 @@ class P3DEnv(EnvBase):
             batch_size=B,
             device=self.device,
         )
+        out.set_non_tensor("belief", self.belief)
+        return out
 
     # ------------------------------------------------------------------ access
     def episode_scene(self, index: int) -> EpisodeScene:

@@ -23,7 +23,7 @@ True
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
@@ -38,21 +38,37 @@ _SEED_RANGE = 2**31 - 1
 
 @dataclass
 class EpisodeScene:
-    """One drawn scene with what an episode in it needs.
+    """One drawn scene with what an episode in it needs (small: no grids are kept).
 
     Attributes:
         seed: the scene seed (``make_scene(config, seed)`` rebuilds it).
-        scene: the scene (ground truth, plants, fruits).
+        config: the scene config it was built with.
+        plants, fruits: the placed plants and their fruits (world metres).
+        collision_boxes: ``(P, 2, 3)`` plant boxes.
         roi, occupied: flat indices of the true ROI and occupied (not ROI) cells.
         roi_observable, occupied_observable: those of them some camera pose can see.
     """
 
     seed: int
-    scene: Scene
+    config: SceneConfig
+    plants: list
+    fruits: list
+    collision_boxes: torch.Tensor
     roi: torch.Tensor
     occupied: torch.Tensor
     roi_observable: torch.Tensor
     occupied_observable: torch.Tensor
+    _scene: Scene | None = field(default=None, repr=False)
+
+    @property
+    def scene(self) -> Scene:
+        """The full scene with its ground-truth grid: kept from the draw until
+        :meth:`release`, rebuilt from the seed after that (10 to 200 ms)."""
+        return self._scene if self._scene is not None else make_scene(self.config, self.seed)
+
+    def release(self) -> None:
+        """Drop the ground-truth grid (an environment keeps its own copy in the belief)."""
+        self._scene = None
 
 
 class SceneSampler:
@@ -87,7 +103,7 @@ class SceneSampler:
         self.observability = observability or ObservabilityConfig()
         self.cache_size = int(cache_size)
         self._targets: OrderedDict[int, tuple[torch.Tensor, ...]] = OrderedDict()
-        self._last: EpisodeScene | None = None  # a fixed scene is built once
+        self._last: Scene | None = None
 
     def next_seed(self, generator: torch.Generator) -> int:
         """The seed of the next scene, drawn from ``generator``."""
@@ -104,8 +120,11 @@ class SceneSampler:
     def build(self, seed: int) -> EpisodeScene:
         """The scene of ``seed`` with its coverage targets (cached per seed)."""
         if self._last is not None and self._last.seed == seed:
-            return self._last
-        scene = make_scene(self.config, seed)
+            scene = self._last
+        else:
+            scene = make_scene(self.config, seed)
+            if self.fixed_seed is not None:
+                self._last = scene  # a fixed scene is built once
         if seed in self._targets:
             self._targets.move_to_end(seed)
             targets = self._targets[seed]
@@ -114,9 +133,9 @@ class SceneSampler:
             self._targets[seed] = targets
             while len(self._targets) > self.cache_size:
                 self._targets.popitem(last=False)
-        episode = EpisodeScene(seed, scene, *targets)
-        self._last = episode
-        return episode
+        return EpisodeScene(
+            seed, self.config, scene.plants, scene.fruits, scene.collision_boxes, *targets, _scene=scene
+        )
 
     def _compute_targets(self, scene: Scene) -> tuple[torch.Tensor, ...]:
         labels = scene.ground_truth.labels.reshape(-1)

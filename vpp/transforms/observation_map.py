@@ -32,10 +32,14 @@ so a cell straddling a segment boundary counts once. The counts come from the Wa
 kernel :func:`vpp.sensor.kernels.segment_histogram` (one thread per ray); the map of
 every environment is a single launch.
 
-Usage (the environment puts the pose and its belief's storage in its output)::
+Usage: the environment puts the pose and, under ``belief``, its
+:class:`~vpp.world.BeliefMap` (by reference, as non-tensor data) in its output; the
+belief's storage tensors work too (``belief/world``, or ``belief/occupancy`` and
+``belief/roi``)::
 
     transform = ObservationMap(geometry, azimuth_bins=36, polar_bins=18, segments=5)
-    td = TensorDict({"pose": pose, "belief": {"world": belief.world}}, batch_size=[B])
+    td = TensorDict({"pose": pose}, batch_size=[B])
+    td.set_non_tensor("belief", belief)  # or td["belief", "world"] = belief.world
     td = transform(td)  # td["observation_map"]: (B, 20, 18, 36)
 
     env = TransformedEnv(base_env, ObservationMap(geometry))  # inside an env
@@ -46,12 +50,13 @@ from __future__ import annotations
 import math
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import NonTensorData, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Bounded, Composite
 from torchrl.envs import Transform
 
 from vpp.sensor.kernels import segment_histogram
+from vpp.world.belief import BeliefMap
 from vpp.world.grid import GridGeometry
 from vpp.world.labels import NUM_LABELS
 
@@ -152,8 +157,13 @@ class ObservationMap(Transform):
 
     def observation_map(self, tensordict: TensorDictBase) -> torch.Tensor:
         """The map ``(*batch, 4 * D, H, W)`` of the pose and belief in ``tensordict``."""
-        world = tensordict.get(_key(self.belief_key, "world"), None)
-        if world is not None:
+        held = tensordict.get(self.belief_key, None)
+        if isinstance(held, NonTensorData):
+            held = held.data
+        world = tensordict.get(_key(self.belief_key, "world"), None) if isinstance(held, TensorDictBase) else None
+        if isinstance(held, BeliefMap):
+            cells, roi = (held.world, None) if held.mode == "ideal" else (held.occupancy, held.roi)
+        elif world is not None:
             cells, roi = world, None
         else:
             cells = tensordict.get(_key(self.belief_key, "occupancy"), None)
