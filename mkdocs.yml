@@ -9,6 +9,8 @@ nav:
   - Concepts:
       - The world and the belief: concepts/world.md
       - The camera: concepts/camera.md
+      - The environment: concepts/environment.md
+      - The observation map: concepts/observation-map.md
   - Architecture: architecture.md
   - Performance: performance.md
 markdown_extensions:

@@ -1,5 +1,27 @@
 """Pictures of worlds, beliefs and camera paths (matplotlib, no display needed)."""
 
+from vpp.viz.episode import (
+    MAP_COLOURS,
+    OUTSIDE_COLOUR,
+    episode_figures,
+    observation_map_rgb,
+    panorama_columns,
+    plot_observation_map,
+    plot_trajectory,
+)
 from vpp.viz.views import FOUND_COLOURS, LABEL_COLOURS, found_view, plot_demo, top_view
 
-__all__ = ["FOUND_COLOURS", "LABEL_COLOURS", "found_view", "plot_demo", "top_view"]
+__all__ = [
+    "FOUND_COLOURS",
+    "LABEL_COLOURS",
+    "MAP_COLOURS",
+    "OUTSIDE_COLOUR",
+    "episode_figures",
+    "found_view",
+    "observation_map_rgb",
+    "panorama_columns",
+    "plot_demo",
+    "plot_observation_map",
+    "plot_trajectory",
+    "top_view",
+]
