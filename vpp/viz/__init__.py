@@ -9,6 +9,7 @@ from vpp.viz.episode import (
     plot_observation_map,
     plot_trajectory,
 )
+from vpp.viz.training import plot_coverage_curves
 from vpp.viz.views import FOUND_COLOURS, LABEL_COLOURS, found_view, plot_demo, top_view
 
 __all__ = [
@@ -20,6 +21,7 @@ __all__ = [
     "found_view",
     "observation_map_rgb",
     "panorama_columns",
+    "plot_coverage_curves",
     "plot_demo",
     "plot_observation_map",
     "plot_trajectory",

@@ -1,0 +1,2 @@
+# TorchRL's CSV logger: <run dir>/train/scalars/<metric>.csv
+type: csv

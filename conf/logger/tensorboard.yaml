@@ -1,0 +1,2 @@
+# TensorBoard event files through TorchRL's logger: tensorboard --logdir <run dir>
+type: tensorboard

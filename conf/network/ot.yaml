@@ -1,0 +1,15 @@
+# O + T (the paper): observation-map convolutions and a pose-history LSTM, concatenated.
+# Plain data for vpp.models.build_qnet(modules, input_shapes, num_actions, head=head).
+modules:
+  o:
+    conv_channels: [36, 48]
+    kernel_size: 4
+    stride: 2
+    padding: 1
+    fc: [512, 256, 64]
+    circular_azimuth: true
+  t:
+    fc: [64, 128]
+    lstm_hidden: 96
+    out: 64
+head: [64]

@@ -1,0 +1,43 @@
+# vpp-train: Double DQN with prioritized replay on the P3D environment, then a greedy
+# evaluation against a random policy on the same scenes, with a coverage plot.
+# The default is a short run (well under 15 minutes on 2 CPU cores); experiment=paper is
+# the paper's budget, experiment=smoke a seconds-long run on a tiny world.
+defaults:
+  - env: p3d
+  - scene: default
+  - sensor: default
+  - reward: paper
+  - network: ot
+  - agent: ddqn_per
+  - logger: csv
+  - _self_
+  - optional experiment: null
+
+seed: 0
+device: cpu            # cuda moves the env, the network and the replay buffer there
+resume: false          # continue from <run dir>/checkpoints/last.pt (use with hydra.run.dir=...)
+
+env:
+  num_envs: 4
+  scene_pool: 16       # the short run reuses 16 layouts (observability is cached per layout)
+
+train:
+  total_frames: 6000
+  checkpoint_every: 2000
+  log_every: 200
+  save_buffer: false
+  progress: true
+
+eval:
+  episodes: 4          # one episode per environment, the same scenes for every policy
+  steps: 200
+  seed: 1000
+
+hydra:
+  run:
+    dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/train_multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,93 @@
+"""The DQN agent: double-Q targets, priorities from |TD error|, schedules, state."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Categorical
+
+from vpp.agents import DQNAgent, DQNConfig
+
+
+class TableQ(torch.nn.Module):
+    """Q-values read from a table indexed by a one-hot state: easy to set by hand."""
+
+    def __init__(self, states: int = 3, actions: int = 2) -> None:
+        super().__init__()
+        self.table = torch.nn.Parameter(torch.zeros(states, actions))
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        return state @ self.table
+
+
+def _agent(**overrides) -> DQNAgent:
+    config = DQNConfig(batch_size=2, replay_start=2, capacity=16, gamma=0.5, **overrides)
+    return DQNAgent(TableQ(), ["state"], Categorical(2, shape=(4,)), config)
+
+
+def _transition(state: int, action: int, reward: float, next_state: int, done: bool = False) -> TensorDict:
+    eye = torch.eye(3)
+    flag = torch.tensor([done])
+    return TensorDict(
+        {
+            "state": eye[state],
+            "action": torch.tensor(action),
+            "next": {"state": eye[next_state], "reward": torch.tensor([reward]), "done": flag, "terminated": flag},
+        },
+        batch_size=[],
+    )
+
+
+def test_double_q_target_uses_the_online_argmax_and_the_target_value():
+    agent = _agent()
+    online = agent.loss.value_network_params
+    target = agent.loss.target_value_network_params
+    # next state 1: online prefers action 0, the target network prefers action 1
+    online["module", "0", "module", "table"].data.copy_(torch.tensor([[0.0, 0.0], [5.0, 1.0], [0.0, 0.0]]))
+    target["module", "0", "module", "table"].data.copy_(torch.tensor([[0.0, 0.0], [2.0, 7.0], [0.0, 0.0]]))
+    # Q_online(s0, a0) = 0, so the squared TD error DQNLoss writes is the target squared:
+    # r + gamma * Q_target(s', argmax_a Q_online(s', a)) = 1 + 0.5 * 2 (not 0.5 * 7, not 0.5 * 5)
+    batch = torch.stack([_transition(0, 0, 1.0, 1)])
+    agent.loss(batch)
+    assert batch["td_error"].sqrt().item() == pytest.approx(2.0)
+    terminal = torch.stack([_transition(0, 0, 1.0, 1, done=True)])
+    agent.loss(terminal)
+    assert terminal["td_error"].sqrt().item() == pytest.approx(1.0)  # no bootstrap after a termination
+
+
+def test_update_changes_the_priorities_by_abs_td_error():
+    agent = _agent()
+    for t in [_transition(0, 0, 4.0, 1, True), _transition(1, 1, 0.0, 2, True), _transition(2, 0, 0.0, 0, True)]:
+        agent.buffer.add(t)
+    tree = agent.buffer.sampler._sum_tree
+    assert [tree[i] for i in range(3)] == [1.0, 1.0, 1.0]  # new entries get the max priority
+    agent.update()
+    batch = agent.last_batch
+    for index, td_error in zip(batch["index"].tolist(), batch["td_error"].reshape(-1).tolist(), strict=True):
+        assert tree[index] == pytest.approx((abs(td_error) + 1e-8) ** 0.6, rel=1e-4)
+    # rewards 4, 0, 0 with Q = 0 before the step: |TD| is the reward, so priorities 4^0.6, ~0, ~0
+    sampled = set(batch["index"].tolist())
+    assert any(tree[i] != 1.0 for i in sampled)
+
+
+def test_schedules_and_state_round_trip():
+    agent = _agent(eps_frames=10, beta_frames=10, lr_milestones=(1,))
+    agent.anneal(5, new_episodes=0)
+    assert agent.epsilon == pytest.approx(0.3) and agent.beta == pytest.approx(0.7)
+    agent.anneal(5, new_episodes=1)
+    assert agent.epsilon == pytest.approx(0.1) and agent.beta == pytest.approx(1.0)
+    assert agent.lr == pytest.approx(0.5e-4)
+    other = _agent(eps_frames=10, beta_frames=10, lr_milestones=(1,))
+    other.load_state_dict(agent.state_dict())
+    assert other.epsilon == agent.epsilon and other.beta == agent.beta and other.lr == agent.lr
+    assert other.frames == 10 and other.episodes == 1
+
+
+def test_uniform_replay_variant_and_bad_config():
+    agent = _agent(prioritized=False, double_dqn=False)
+    assert agent.beta == 1.0 and not agent.loss.double_dqn
+    with pytest.raises(ValueError, match="gamma"):
+        DQNConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="target_update"):
+        DQNConfig(target_update="sometimes")

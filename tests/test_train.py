@@ -1,0 +1,107 @@
+"""vpp-train: the smoke run writes its outputs, a killed run resumes, sweeps run, bad configs fail early."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_module
+
+from vpp.train import run
+
+
+def _cfg(*overrides: str):
+    with initialize_config_module("vpp.conf", version_base="1.3"):
+        return compose("train", overrides=["experiment=smoke", *overrides])
+
+
+def test_smoke_run_writes_metrics_checkpoint_plot_and_summary(tmp_path):
+    summary = run(_cfg(), tmp_path)
+    assert summary["frames"] == 120
+    scalars = tmp_path / "train" / "scalars"
+    for name in ("loss", "td_error", "epsilon", "beta", "lr", "fps", "episode_return", "episode_roi_coverage"):
+        assert (scalars / f"{name}.csv").stat().st_size > 0, name
+    state = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)
+    assert state["frames"] == 120
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    final = saved["evaluation"]["final_coverage"]
+    assert set(final) == {"learned (greedy)", "random"}
+    assert 0.0 <= final["random"]["roi_observable"] <= 1.0
+    assert (tmp_path / "coverage.png").stat().st_size > 10_000
+
+
+def _online_weights(state: dict) -> dict[str, torch.Tensor]:
+    return {k: v for k, v in state["agent"]["loss"].items() if k.startswith("value_network_params")}
+
+
+def test_killed_run_resumes_at_the_saved_frame_count_with_the_same_weights(tmp_path):
+    run_dir = tmp_path / "run"
+    ckpt = run_dir / "checkpoints" / "last.pt"
+    args = ["experiment=smoke", f"hydra.run.dir={run_dir}", "train.total_frames=4000", "train.checkpoint_every=40"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "vpp.train", *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and proc.poll() is None:
+            if ckpt.exists() and torch.load(ckpt, weights_only=False)["frames"] >= 80:
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+        os.kill(proc.pid, signal.SIGKILL)  # between checkpoints, mid-batch
+    finally:
+        proc.wait()
+    saved = torch.load(ckpt, weights_only=False)
+    frames = saved["frames"]
+    assert 80 <= frames < 4000
+    # resume with the budget already reached: the agent is exactly the checkpoint's
+    summary = run(_cfg(f"train.total_frames={frames}", "resume=true"), run_dir)
+    assert summary["frames"] == frames
+    again = torch.load(ckpt, weights_only=False)
+    for key, value in _online_weights(saved).items():
+        torch.testing.assert_close(_online_weights(again)[key], value)
+    # resume with more budget: picks up at the saved frame count and trains on
+    summary = run(_cfg(f"train.total_frames={frames + 40}", "resume=true"), run_dir)
+    assert summary["resumed_from"] == frames and summary["frames"] == frames + 40
+
+
+def test_smoke_multirun_runs_each_job(tmp_path):
+    sweep = tmp_path / "sweep"
+    overrides = ["experiment=smoke", "train.total_frames=40", "eval.steps=4", f"hydra.sweep.dir={sweep}"]
+    result = subprocess.run(
+        [sys.executable, "-m", "vpp.train", "-m", *overrides, "seed=0,1"], capture_output=True, text=True, timeout=600
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    summaries = sorted(sweep.glob("*/summary.json"))
+    assert len(summaries) == 2
+    assert all(json.loads(p.read_text())["frames"] == 40 for p in summaries)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("agent.gamma=1.5", "gamma"),
+        ("+agent.learning_speed=3", "learning_speed"),
+        ("sensor.camera.max_range=0.1", "max_range"),
+        ("eval.episodes=0", "eval.episodes"),
+    ],
+)
+def test_bad_config_fails_at_start_naming_the_key(tmp_path, override, message):
+    with pytest.raises(ValueError, match=message):
+        run(_cfg(override), tmp_path)
+    assert not (tmp_path / "checkpoints").exists()
+
+
+def test_unknown_group_option_is_refused_by_hydra():
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException, match="network"):
+        _cfg("network=transformer")
+    assert Path(__file__).exists()

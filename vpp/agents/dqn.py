@@ -1,0 +1,238 @@
+"""Double DQN with prioritized replay, from TorchRL's own pieces.
+
+Nothing here re-implements what TorchRL has: the Q-value actor is ``QValueActor``, the
+exploration is ``EGreedyModule`` (linear annealing), the loss is ``DQNLoss`` (double-Q,
+delayed target), the target update is ``SoftUpdate`` or ``HardUpdate``, the buffer is
+``TensorDictPrioritizedReplayBuffer`` (or a uniform ``TensorDictReplayBuffer``). What is
+added is the wiring and two corrections the library leaves to its user:
+
+- ``DQNLoss`` writes the *squared* TD error under ``td_error``; prioritized replay wants
+  ``|TD error|``, so :meth:`DQNAgent.update` takes the square root before updating the
+  priorities;
+- the buffer's importance-sampling exponent ``beta`` is annealed linearly to 1 by
+  :meth:`DQNAgent.anneal` (the sampler keeps it fixed otherwise).
+
+>>> import torch
+>>> from tensordict import TensorDict
+>>> from torchrl.data import Categorical
+>>> net = torch.nn.Linear(3, 4)
+>>> agent = DQNAgent(net, ["obs"], Categorical(4, shape=(2,)), DQNConfig(batch_size=2, replay_start=2))
+>>> agent.policy(TensorDict({"obs": torch.zeros(2, 3)}, batch_size=[2]))["action"].shape
+torch.Size([2])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.data import (
+    Categorical,
+    LazyTensorStorage,
+    TensorDictPrioritizedReplayBuffer,
+    TensorDictReplayBuffer,
+    TensorSpec,
+)
+from torchrl.modules import EGreedyModule, QValueActor
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
+
+__all__ = ["DQNAgent", "DQNConfig"]
+
+
+@dataclass
+class DQNConfig:
+    """Every learning hyper-parameter in one place (defaults: the reference's).
+
+    Attributes:
+        gamma: discount.
+        lr, adam_eps: Adam's learning rate and epsilon.
+        lr_milestones: episodes after which the learning rate is halved (``lr_gamma``).
+        batch_size: transitions per update.
+        replay_start: transitions in the buffer before updates begin.
+        capacity: replay buffer size.
+        prioritized: prioritized replay (else uniform).
+        alpha, beta_start, beta_end, beta_frames: priority exponent, and the importance
+            weight exponent annealed linearly over ``beta_frames`` frames.
+        eps_start, eps_end, eps_frames: epsilon-greedy, linearly over ``eps_frames``.
+        double_dqn, delay_value: DQNLoss's double-Q and target-network switches.
+        loss_function: ``"smooth_l1"`` (Huber) or ``"l2"``.
+        target_update: ``"soft"`` (``tau`` per update) or ``"hard"`` (every ``hard_every`` updates).
+        tau, hard_every: see ``target_update``.
+        updates_per_frame: gradient steps per collected environment-step.
+        grad_clip: max gradient norm (``None``: no clipping).
+    """
+
+    gamma: float = 0.99
+    lr: float = 1e-4
+    adam_eps: float = 1e-6
+    lr_milestones: Sequence[int] = (500, 1000)
+    lr_gamma: float = 0.5
+    batch_size: int = 32
+    replay_start: int = 64
+    capacity: int = 40_000
+    prioritized: bool = True
+    alpha: float = 0.6
+    beta_start: float = 0.4
+    beta_end: float = 1.0
+    beta_frames: int = 100_000
+    eps_start: float = 0.5
+    eps_end: float = 0.1
+    eps_frames: int = 20_000
+    double_dqn: bool = True
+    delay_value: bool = True
+    loss_function: str = "smooth_l1"
+    target_update: str = "soft"
+    tau: float = 0.01
+    hard_every: int = 1000
+    updates_per_frame: float = 1.0
+    grad_clip: float | None = 10.0
+
+    def __post_init__(self) -> None:
+        checks = {
+            "gamma": 0 < self.gamma <= 1,
+            "lr": self.lr > 0,
+            "batch_size": self.batch_size >= 1,
+            "capacity": self.capacity >= self.batch_size,
+            "replay_start": self.replay_start >= self.batch_size,
+            "alpha": self.alpha >= 0,
+            "eps_start": 0 <= self.eps_end <= self.eps_start <= 1,
+            "tau": 0 < self.tau <= 1,
+            "updates_per_frame": self.updates_per_frame > 0,
+            "target_update": self.target_update in ("soft", "hard"),
+            "loss_function": self.loss_function in ("smooth_l1", "l2", "l1"),
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"agent config: invalid {', '.join(bad)} in {self!r}")
+
+
+class DQNAgent:
+    """The learner: policy, loss, target updater, optimiser, scheduler and replay buffer.
+
+    Args:
+        qnet: ``nn.Module`` mapping the tensors of ``in_keys`` to Q-values ``(..., A)``.
+        in_keys: the observation keys the network reads, in its argument order.
+        action_spec: the env's ``Categorical`` action spec.
+        config: hyper-parameters.
+        device: where the network and the buffer live.
+    """
+
+    def __init__(
+        self,
+        qnet: torch.nn.Module,
+        in_keys: Sequence[str],
+        action_spec: TensorSpec,
+        config: DQNConfig,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        self.config = config
+        self.device = torch.device(device)
+        # Per-sample spec: the env's is batched (shape (B,)), the actor's is one action.
+        spec = Categorical(int(action_spec.space.n), dtype=action_spec.dtype, device=self.device)
+        module = TensorDictModule(qnet.to(self.device), in_keys=list(in_keys), out_keys=["action_value"])
+        self.actor = QValueActor(module, spec=spec, action_space="categorical")
+        self.exploration = EGreedyModule(
+            spec,
+            eps_init=config.eps_start,
+            eps_end=config.eps_end,
+            annealing_num_steps=config.eps_frames,
+            device=self.device,
+        )
+        self.policy = TensorDictSequential(self.actor, self.exploration)
+        self.loss = DQNLoss(
+            self.actor,
+            loss_function=config.loss_function,
+            delay_value=config.delay_value,
+            double_dqn=config.double_dqn,
+            action_space=spec,
+        )
+        self.loss.make_value_estimator(gamma=config.gamma)
+        if config.target_update == "soft":
+            self.target_updater = SoftUpdate(self.loss, tau=config.tau)
+        else:
+            self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.hard_every)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr, eps=config.adam_eps)
+        self.scheduler = torch.optim.lr_scheduler.MultiStepLR(
+            self.optimizer, milestones=list(config.lr_milestones), gamma=config.lr_gamma
+        )
+        storage = LazyTensorStorage(config.capacity, device=self.device)
+        if config.prioritized:
+            self.buffer: TensorDictReplayBuffer = TensorDictPrioritizedReplayBuffer(
+                alpha=config.alpha, beta=config.beta_start, storage=storage, batch_size=config.batch_size
+            )
+        else:
+            self.buffer = TensorDictReplayBuffer(storage=storage, batch_size=config.batch_size)
+        self.episodes = 0  # finished episodes, for the learning-rate milestones
+        self.frames = 0  # collected environment-steps, for beta
+
+    # ------------------------------------------------------------------ schedules
+    @property
+    def epsilon(self) -> float:
+        return float(self.exploration.eps)
+
+    @property
+    def beta(self) -> float:
+        return float(self.buffer.sampler.beta) if self.config.prioritized else 1.0
+
+    @property
+    def lr(self) -> float:
+        return float(self.optimizer.param_groups[0]["lr"])
+
+    def anneal(self, frames: int, new_episodes: int = 0) -> None:
+        """Advance epsilon by ``frames`` steps, set beta for the total frame count, and
+        step the learning-rate schedule once per finished episode."""
+        self.exploration.step(frames)
+        self.frames += frames
+        if self.config.prioritized:
+            share = min(1.0, self.frames / max(1, self.config.beta_frames))
+            self.buffer.sampler.beta = self.config.beta_start + share * (self.config.beta_end - self.config.beta_start)
+        for _ in range(new_episodes):
+            self.episodes += 1
+            self.scheduler.step()
+
+    # ------------------------------------------------------------------ learning
+    def ready(self) -> bool:
+        return len(self.buffer) >= self.config.replay_start
+
+    def update(self) -> dict[str, float]:
+        """One gradient step on a sampled batch; returns the loss and the mean |TD error|."""
+        sample = self.buffer.sample().to(self.device)
+        losses = self.loss(sample)
+        loss = losses["loss"]
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.config.grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
+        self.optimizer.step()
+        self.target_updater.step()
+        td_error = sample.get("td_error").detach().sqrt()  # DQNLoss writes the square
+        if self.config.prioritized:
+            sample.set("td_error", td_error)
+            self.buffer.update_tensordict_priority(sample)
+        self.last_batch = sample  # for inspection: indices, |TD errors|, importance weights
+        return {"loss": float(loss.detach()), "td_error": float(td_error.mean())}
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict:
+        """Everything a resumed run needs, the replay buffer excepted."""
+        return {
+            "loss": self.loss.state_dict(),  # online and target networks
+            "exploration": self.exploration.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "frames": self.frames,
+            "episodes": self.episodes,
+            "beta": self.beta,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.exploration.load_state_dict(state["exploration"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.scheduler.load_state_dict(state["scheduler"])
+        self.frames = int(state["frames"])
+        self.episodes = int(state["episodes"])
+        if self.config.prioritized:
+            self.buffer.sampler.beta = float(state["beta"])

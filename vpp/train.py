@@ -1,0 +1,118 @@
+"""``vpp-train``: Double DQN with prioritized replay on the P3D env, composed by Hydra.
+
+Trains (``conf/train.yaml``: env, scene, sensor, reward, network, agent, logger and an
+optional ``experiment`` preset), then runs the greedy policy and a random one on the same
+evaluation scenes and start poses, prints their coverage side by side and writes, in the
+run directory: the resolved config (Hydra's ``.hydra/``), the logger's metrics
+(``train/scalars/*.csv`` by default), ``checkpoints/last.pt``, ``coverage.png`` and
+``summary.json``.
+
+    vpp-train                                  # the default short run
+    vpp-train experiment=smoke                 # seconds, tiny world
+    vpp-train experiment=paper device=cuda     # the paper's budget
+    vpp-train -m reward=paper,roi_only network=ot,o seed=0,1   # a sweep
+    vpp-train hydra.run.dir=outputs/run1 resume=true           # continue a killed run
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+from torchrl.record.loggers import get_logger
+
+from vpp.agents import DQNAgent, DQNConfig
+from vpp.agents.trainer import TrainConfig, train
+from vpp.evaluation import coverage_curves
+from vpp.make import make_env
+from vpp.models import build_qnet
+from vpp.viz import plot_coverage_curves
+
+INPUT_KEYS = ("observation_map", "pose_history")
+
+
+def _dataclass(cls, fields, group: str):
+    """Build a config dataclass from a group, naming the key on an unknown one."""
+    values = OmegaConf.to_container(fields, resolve=True)
+    known = set(cls.__dataclass_fields__)
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"config {group}: unknown key(s) {unknown}; known: {sorted(known)}")
+    return cls(**values)
+
+
+def validate(cfg: DictConfig) -> None:
+    """Checks across groups that no single group can make, each naming its keys."""
+    move = float(cfg.env.actions.move_step)
+    camera_range = float(cfg.sensor.camera.max_range)
+    if camera_range <= move:
+        raise ValueError(f"sensor.camera.max_range ({camera_range} m) must exceed env.actions.move_step ({move} m)")
+    if int(cfg.env.num_envs) < 1:
+        raise ValueError(f"env.num_envs must be >= 1, got {cfg.env.num_envs}")
+    if int(cfg.eval.episodes) < 1 or int(cfg.eval.steps) < 1:
+        raise ValueError(f"eval.episodes and eval.steps must be >= 1, got {cfg.eval.episodes}, {cfg.eval.steps}")
+
+
+def _env(cfg: DictConfig, **overrides):
+    kwargs = {**OmegaConf.to_container(cfg.env, resolve=True), **overrides}
+    return make_env(scene=cfg.scene, sensor=cfg.sensor, reward=cfg.reward, device=cfg.device, **kwargs)
+
+
+def _logger(cfg: DictConfig, out_dir: Path):
+    options = {k: v for k, v in OmegaConf.to_container(cfg.logger, resolve=True).items() if k != "type"}
+    if cfg.logger.type == "wandb":
+        options.setdefault("save_dir", str(out_dir))
+    return get_logger(cfg.logger.type, logger_name=str(out_dir), experiment_name="train", **options)
+
+
+def run(cfg: DictConfig, out_dir: Path) -> dict:
+    """Train and evaluate as ``cfg`` says, writing into ``out_dir``; returns the summary."""
+    validate(cfg)
+    agent_config = _dataclass(DQNConfig, cfg.agent, "agent")
+    train_config = _dataclass(TrainConfig, cfg.train, "train")
+    torch.manual_seed(int(cfg.seed))
+    env = _env(cfg, seed=int(cfg.seed))
+    shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in INPUT_KEYS}
+    qnet = build_qnet(cfg.network.modules, shapes, int(env.action_spec.space.n), head=cfg.network.head)
+    agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, agent_config, device=cfg.device)
+    logger = _logger(cfg, out_dir)
+    summary = train(env, agent, list(qnet.in_keys), train_config, out_dir, logger=logger, resume=bool(cfg.resume))
+    env.close()
+
+    # Greedy policy and random policy on the same evaluation scenes and start poses.
+    episodes, steps, seed = int(cfg.eval.episodes), int(cfg.eval.steps), int(cfg.eval.seed)
+
+    def make_eval_env():
+        return _env(cfg, num_envs=episodes, max_steps=steps, seed=seed, scene_pool=None)
+
+    curves = {
+        "learned (greedy)": coverage_curves(make_eval_env, agent.actor, steps),
+        "random": coverage_curves(make_eval_env, None, steps),
+    }
+    final = {
+        name: {key: float(value[:, -1].mean()) for key, value in by_key.items()} for name, by_key in curves.items()
+    }
+    plot_coverage_curves(curves, out_dir / "coverage.png", title=f"{episodes} episodes of {steps} steps")
+    summary["evaluation"] = {"episodes": episodes, "steps": steps, "seed": seed, "final_coverage": final}
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"after {summary['frames']} training frames, {episodes} evaluation episodes of {steps} steps:")
+    print(f"{'policy':<18} {'ROI (observable)':>17} {'occupied (observable)':>22}")
+    for name, values in final.items():
+        print(f"{name:<18} {values['roi_observable']:>17.3f} {values['occupied_observable']:>22.3f}")
+    print(f"results in {out_dir}")
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path="pkg://vpp.conf", config_name="train")
+def main(cfg: DictConfig) -> float:
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    summary = run(cfg, out_dir)
+    return summary["evaluation"]["final_coverage"]["learned (greedy)"]["roi_observable"]
+
+
+if __name__ == "__main__":
+    main()
