@@ -11,6 +11,7 @@ nav:
       - The camera: concepts/camera.md
       - The environment: concepts/environment.md
       - The observation map: concepts/observation-map.md
+      - Networks and learning: concepts/learning.md
   - Architecture: architecture.md
   - Performance: performance.md
 markdown_extensions:

@@ -105,3 +105,31 @@ def test_unknown_group_option_is_refused_by_hydra():
     with pytest.raises(ConfigCompositionException, match="network"):
         _cfg("network=transformer")
     assert Path(__file__).exists()
+
+
+def test_n_step_training_runs(tmp_path):
+    summary = run(_cfg("agent.n_steps=3", "train.total_frames=60", "eval.steps=4"), tmp_path)
+    assert summary["frames"] == 60 and "loss" in summary
+
+
+@pytest.mark.parametrize("launcher", ["local_parallel", "slurm"])
+def test_launcher_configs_compose(launcher):
+    with initialize_config_module("vpp.conf", version_base="1.3"):
+        cfg = compose("train", overrides=[f"hydra/launcher={launcher}"], return_hydra_config=True)
+    expected = {"local_parallel": "JoblibLauncher", "slurm": "SlurmLauncher"}[launcher]
+    assert cfg.hydra.launcher._target_.endswith(expected)
+
+
+@pytest.mark.parametrize(("logger", "pattern"), [("tensorboard", "**/events.out.tfevents.*"), ("wandb", "**/*.wandb")])
+def test_other_loggers_write_offline(tmp_path, monkeypatch, logger, pattern):
+    from vpp.train import _logger
+
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    monkeypatch.setenv("WANDB_MODE", "offline")  # restored afterwards (the logger also sets it)
+    log = _logger(_cfg(f"logger={logger}"), tmp_path)
+    log.log_scalar("loss", 1.5, step=1)
+    if logger == "wandb":
+        log.experiment.finish()
+    else:
+        log.experiment.flush()
+    assert list(tmp_path.glob(pattern)), sorted(str(p) for p in tmp_path.rglob("*"))[:20]

@@ -64,8 +64,8 @@ def _env(cfg: DictConfig, **overrides):
 
 def _logger(cfg: DictConfig, out_dir: Path):
     options = {k: v for k, v in OmegaConf.to_container(cfg.logger, resolve=True).items() if k != "type"}
-    if cfg.logger.type == "wandb":
-        options.setdefault("save_dir", str(out_dir))
+    if cfg.logger.type == "wandb":  # TorchRL passes W&B's own options through wandb_kwargs
+        options = {"wandb_kwargs": options}
     return get_logger(cfg.logger.type, logger_name=str(out_dir), experiment_name="train", **options)
 
 

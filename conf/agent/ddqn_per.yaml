@@ -23,3 +23,4 @@ tau: 0.01
 hard_every: 1000
 updates_per_frame: 1.0       # gradient steps per environment-step
 grad_clip: 10.0
+n_steps: 1                   # n-step returns (TorchRL MultiStepTransform); 1 = TD(0)

@@ -91,3 +91,42 @@ def test_uniform_replay_variant_and_bad_config():
         DQNConfig(gamma=1.5)
     with pytest.raises(ValueError, match="target_update"):
         DQNConfig(target_update="sometimes")
+
+
+def _chunk(t: int, terminated: bool, truncated: bool) -> TensorDict:
+    """One collector batch (1 env, 1 step) of a chain whose state t is one-hot t % 3."""
+    eye = torch.eye(3)
+    flags = {"terminated": torch.tensor([[[terminated]]]), "truncated": torch.tensor([[[truncated]]])}
+    return TensorDict(
+        {
+            "state": eye[t % 3].reshape(1, 1, 3),
+            "action": torch.zeros(1, 1, dtype=torch.long),
+            "next": {
+                "state": eye[(t + 1) % 3].reshape(1, 1, 3),
+                "reward": torch.ones(1, 1, 1),
+                "done": flags["terminated"] | flags["truncated"],
+                **flags,
+            },
+        },
+        batch_size=[1, 1],
+    )
+
+
+def test_n_step_targets_stop_at_a_termination_and_bootstrap_through_a_truncation():
+    agent = _agent(n_steps=3)
+    keys = ["state", "action", ("next", "state"), ("next", "reward"), ("next", "done")]
+    keys += [("next", "terminated"), ("next", "truncated")]
+    # episode A: steps 0, 1, 2 with a termination at step 2; episode B: steps 3, 4, 5, truncated at 5
+    for t in range(8):
+        agent.store(_chunk(t, terminated=t == 2, truncated=t == 5), keys)
+    stored = agent.buffer[:]
+    assert stored.shape[0] == 5  # steps 0-4 have complete windows; 5-7 wait for more
+    target = agent.loss.target_value_network_params
+    target["module", "0", "module", "table"].data.fill_(8.0)  # every bootstrap value is 8
+    agent.loss(stored)
+    targets = stored["td_error"].sqrt().reshape(-1).tolist()  # Q_online = 0, so |TD| = target
+    # from step 0: 1 + 0.5 + 0.25, then the termination: no bootstrap
+    # from step 1: 1 + 0.5, termination; from step 2: 1, termination
+    # from step 3: 1 + 0.5 + 0.25 + 0.5^3 * 8 (truncated at 5: bootstrap); from step 4: 1 + 0.5 + 0.25 * 8
+    assert targets == pytest.approx([1.75, 1.5, 1.0, 2.75, 3.5])
+    assert stored["steps_to_next_obs"].reshape(-1).tolist() == [3, 2, 1, 3, 2]

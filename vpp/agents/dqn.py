@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.data import (
     Categorical,
@@ -35,6 +36,7 @@ from torchrl.data import (
     TensorDictReplayBuffer,
     TensorSpec,
 )
+from torchrl.envs import MultiStepTransform
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
@@ -62,6 +64,7 @@ class DQNConfig:
         tau, hard_every: see ``target_update``.
         updates_per_frame: gradient steps per collected environment-step.
         grad_clip: max gradient norm (``None``: no clipping).
+        n_steps: n-step returns (TorchRL's ``MultiStepTransform``); 1 is plain TD(0).
     """
 
     gamma: float = 0.99
@@ -88,6 +91,7 @@ class DQNConfig:
     hard_every: int = 1000
     updates_per_frame: float = 1.0
     grad_clip: float | None = 10.0
+    n_steps: int = 1
 
     def __post_init__(self) -> None:
         checks = {
@@ -100,6 +104,7 @@ class DQNConfig:
             "eps_start": 0 <= self.eps_end <= self.eps_start <= 1,
             "tau": 0 < self.tau <= 1,
             "updates_per_frame": self.updates_per_frame > 0,
+            "n_steps": self.n_steps >= 1,
             "target_update": self.target_update in ("soft", "hard"),
             "loss_function": self.loss_function in ("smooth_l1", "l2", "l1"),
         }
@@ -164,6 +169,8 @@ class DQNAgent:
             )
         else:
             self.buffer = TensorDictReplayBuffer(storage=storage, batch_size=config.batch_size)
+        # n-step returns: TorchRL's transform, fed one collector batch (B, T) at a time.
+        self.multistep = MultiStepTransform(config.n_steps, config.gamma) if config.n_steps > 1 else None
         self.episodes = 0  # finished episodes, for the learning-rate milestones
         self.frames = 0  # collected environment-steps, for beta
 
@@ -193,6 +200,32 @@ class DQNAgent:
             self.scheduler.step()
 
     # ------------------------------------------------------------------ learning
+    def store(self, batch: TensorDictBase, keys: Sequence) -> int:
+        """Add a collector batch ``(B, T)`` (environments, time) to the replay buffer.
+
+        Only ``keys`` are kept. With n-step returns, a transition is stored once its
+        window is complete: its reward is the discounted sum over up to ``n`` steps, its
+        ``next`` observation the one after the window, ``steps_to_next_obs`` the window's
+        length (DQNLoss's estimator bootstraps with ``gamma ** steps``). A window never
+        crosses an episode's end; one that ends in a *termination* is marked terminated
+        (no bootstrap: TorchRL's transform keeps the first step's flags, so they are
+        carried to the window's last step here), one that ends in a *truncation* is not.
+        Returns the number of transitions stored.
+        """
+        data = batch.select(*keys, strict=False)
+        if self.multistep is not None:
+            for flag in ("terminated", "done"):
+                data.set(("next", f"_{flag}_at_end"), data.get(("next", flag)).clone())
+            data = self.multistep.inv(data)
+            if data is None or data.numel() == 0:
+                return 0
+            for flag in ("terminated", "done"):
+                data.set(("next", flag), data.get(("next", f"_{flag}_at_end")))
+            data = data.exclude(("next", "_terminated_at_end"), ("next", "_done_at_end"), ("next", "reward_orig"))
+        flat = data.reshape(-1).to(self.device)
+        self.buffer.extend(flat)
+        return flat.numel()
+
     def ready(self) -> bool:
         return len(self.buffer) >= self.config.replay_start
 

@@ -101,8 +101,8 @@ def train(
     metrics: dict[str, float] = {}
     try:
         for data in collector:
+            agent.store(data, keep)
             flat = data.reshape(-1)
-            agent.buffer.extend(flat.select(*keep).to(agent.device))
             frames += flat.numel()
             done = flat["next", "done"].reshape(-1)
             finished = int(done.sum())
