@@ -32,7 +32,7 @@ def test_smoke_run_writes_metrics_checkpoint_plot_and_summary(tmp_path):
     assert state["frames"] == 120
     saved = json.loads((tmp_path / "summary.json").read_text())
     final = saved["evaluation"]["final_coverage"]
-    assert set(final) == {"learned (greedy)", "random"}
+    assert set(final) == {"learned (greedy)", "learned (eps 0.15)", "random"}
     assert 0.0 <= final["random"]["roi_observable"] <= 1.0
     assert (tmp_path / "coverage.png").stat().st_size > 10_000
 
@@ -133,3 +133,16 @@ def test_other_loggers_write_offline(tmp_path, monkeypatch, logger, pattern):
     else:
         log.experiment.flush()
     assert list(tmp_path.glob(pattern)), sorted(str(p) for p in tmp_path.rglob("*"))[:20]
+
+
+def test_default_and_paper_configs_are_valid():
+    from vpp.agents import DQNConfig
+    from vpp.agents.trainer import TrainConfig
+    from vpp.train import _dataclass, validate
+
+    with initialize_config_module("vpp.conf", version_base="1.3"):
+        for overrides in ([], ["experiment=paper"]):
+            cfg = compose("train", overrides=overrides)
+            validate(cfg)
+            assert _dataclass(DQNConfig, cfg.agent, "agent").double_dqn
+            assert _dataclass(TrainConfig, cfg.train, "train").total_frames >= 6000

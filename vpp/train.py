@@ -23,6 +23,8 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import TensorDictSequential
+from torchrl.modules import EGreedyModule
 from torchrl.record.loggers import get_logger
 
 from vpp.agents import DQNAgent, DQNConfig
@@ -33,6 +35,7 @@ from vpp.models import build_qnet
 from vpp.viz import plot_coverage_curves
 
 INPUT_KEYS = ("observation_map", "pose_history")
+EVAL_EPSILON = 0.15
 
 
 def _dataclass(cls, fields, group: str):
@@ -89,8 +92,13 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     def make_eval_env():
         return _env(cfg, num_envs=episodes, max_steps=steps, seed=seed, scene_pool=None)
 
+    # The paper evaluated with epsilon 0.15: a greedy policy can lock into a loop (e.g. a
+    # refused move repeated forever), a little noise gets it out.
+    spec = agent.exploration.spec
+    noisy = TensorDictSequential(agent.actor, EGreedyModule(spec, eps_init=EVAL_EPSILON, eps_end=EVAL_EPSILON))
     curves = {
         "learned (greedy)": coverage_curves(make_eval_env, agent.actor, steps),
+        f"learned (eps {EVAL_EPSILON})": coverage_curves(make_eval_env, noisy, steps),
         "random": coverage_curves(make_eval_env, None, steps),
     }
     final = {
@@ -100,9 +108,9 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     summary["evaluation"] = {"episodes": episodes, "steps": steps, "seed": seed, "final_coverage": final}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"after {summary['frames']} training frames, {episodes} evaluation episodes of {steps} steps:")
-    print(f"{'policy':<18} {'ROI (observable)':>17} {'occupied (observable)':>22}")
+    print(f"{'policy':<20} {'ROI (observable)':>17} {'occupied (observable)':>22}")
     for name, values in final.items():
-        print(f"{name:<18} {values['roi_observable']:>17.3f} {values['occupied_observable']:>22.3f}")
+        print(f"{name:<20} {values['roi_observable']:>17.3f} {values['occupied_observable']:>22.3f}")
     print(f"results in {out_dir}")
     return summary
 
