@@ -75,6 +75,7 @@ def test_killed_run_resumes_at_the_saved_frame_count_with_the_same_weights(tmp_p
 def test_smoke_multirun_runs_each_job(tmp_path):
     sweep = tmp_path / "sweep"
     overrides = ["experiment=smoke", "train.total_frames=40", "eval.steps=4", f"hydra.sweep.dir={sweep}"]
+    overrides.append("hydra/launcher=local_parallel")  # joblib: both jobs at once
     result = subprocess.run(
         [sys.executable, "-m", "vpp.train", "-m", *overrides, "seed=0,1"], capture_output=True, text=True, timeout=600
     )

@@ -130,3 +130,28 @@ def test_n_step_targets_stop_at_a_termination_and_bootstrap_through_a_truncation
     # from step 3: 1 + 0.5 + 0.25 + 0.5^3 * 8 (truncated at 5: bootstrap); from step 4: 1 + 0.5 + 0.25 * 8
     assert targets == pytest.approx([1.75, 1.5, 1.0, 2.75, 3.5])
     assert stored["steps_to_next_obs"].reshape(-1).tolist() == [3, 2, 1, 3, 2]
+
+
+def test_checkpoint_round_trip_with_buffer_and_a_truncated_file(tmp_path):
+    from vpp.agents.checkpoint import load_checkpoint, save_checkpoint
+
+    agent = _agent()
+    for t in [_transition(0, 0, 1.0, 1), _transition(1, 1, 0.0, 2), _transition(2, 0, 0.0, 0)]:
+        agent.buffer.add(t)
+    agent.update()
+    agent.anneal(7)
+    torch.manual_seed(123)
+    path = save_checkpoint(tmp_path / "last.pt", agent, frames=7, save_buffer=True)
+    expected = torch.rand(3)
+    fresh = _agent()
+    torch.manual_seed(0)
+    assert load_checkpoint(path, fresh) == 7
+    torch.testing.assert_close(torch.rand(3), expected)  # the RNG continues where it was saved
+    assert len(fresh.buffer) == 3 and fresh.frames == 7
+    for key, value in agent.loss.state_dict().items():
+        torch.testing.assert_close(fresh.loss.state_dict()[key], value)
+    assert not list(tmp_path.glob("*.tmp"))  # the temporary file was renamed
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(ValueError, match=r"broken\.pt"):
+        load_checkpoint(broken, _agent())
