@@ -273,7 +273,7 @@ class P3DEnv(EnvBase):
         action = tensordict.get("action").reshape(-1).to(device=self.device, dtype=torch.long)
         before = self.pose
         candidate = self.actions.apply(before, action)
-        allowed = self._allowed(candidate[:, :3])
+        allowed = self.move_allowed(candidate[:, :3])
         blocked = self.actions.is_move(action) & ~allowed
         after = torch.where(blocked.unsqueeze(-1), before, candidate)
         self.pose = after
@@ -285,9 +285,12 @@ class P3DEnv(EnvBase):
         terminated = (found_all & (coverage["roi_observable"][0] >= coverage["roi_observable"][1])).unsqueeze(-1)
         return self._outputs(done=terminated, coverage=coverage)
 
-    def _allowed(self, position: torch.Tensor) -> torch.Tensor:
+    def move_allowed(self, position: torch.Tensor, env_index: torch.Tensor | None = None) -> torch.Tensor:
+        """Whether camera positions ``(K, 3)`` lie in the workspace and outside every plant
+        box of their environment (``env_index`` ``(K,)``, default: one row per env)."""
+        boxes = self._boxes if env_index is None else self._boxes[env_index]
         inside = ((position >= self._lower) & (position <= self._upper)).all(-1)
-        in_box = ((position[:, None] >= self._boxes[:, :, 0]) & (position[:, None] <= self._boxes[:, :, 1])).all(-1)
+        in_box = ((position[:, None] >= boxes[:, :, 0]) & (position[:, None] <= boxes[:, :, 1])).all(-1)
         return inside & ~in_box.any(-1)
 
     def _scan(self, belief: BeliefMap, pose: torch.Tensor, rows: torch.Tensor | None) -> None:

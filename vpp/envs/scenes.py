@@ -34,6 +34,9 @@ from vpp.world.labels import Label
 __all__ = ["EpisodeScene", "SceneSampler"]
 
 _SEED_RANGE = 2**31 - 1
+#: Coverage targets per (scene config, seed, observability config), shared by every
+#: sampler of the process (an evaluation builds one env per policy on the same scenes).
+_TARGETS: OrderedDict[tuple, tuple[torch.Tensor, ...]] = OrderedDict()
 
 
 @dataclass
@@ -82,7 +85,8 @@ class SceneSampler:
         pool_base: first seed of the pool.
         observability: how observable cells are found (its ``max_range`` should be the
             camera's).
-        cache_size: scene seeds whose observable cells are kept.
+        cache_size: scenes whose observable cells are kept (a process-wide cache of index
+            lists, a few hundred kB per scene).
     """
 
     def __init__(
@@ -92,7 +96,7 @@ class SceneSampler:
         pool: int | None = None,
         pool_base: int = 0,
         observability: ObservabilityConfig | None = None,
-        cache_size: int = 64,
+        cache_size: int = 256,
     ) -> None:
         if pool is not None and pool < 1:
             raise ValueError(f"scene_pool must be >= 1 or None, got {pool!r}")
@@ -102,7 +106,6 @@ class SceneSampler:
         self.pool_base = int(pool_base)
         self.observability = observability or ObservabilityConfig()
         self.cache_size = int(cache_size)
-        self._targets: OrderedDict[int, tuple[torch.Tensor, ...]] = OrderedDict()
         self._last: Scene | None = None
 
     def next_seed(self, generator: torch.Generator) -> int:
@@ -125,14 +128,15 @@ class SceneSampler:
             scene = make_scene(self.config, seed)
             if self.fixed_seed is not None:
                 self._last = scene  # a fixed scene is built once
-        if seed in self._targets:
-            self._targets.move_to_end(seed)
-            targets = self._targets[seed]
+        key = (self.config, seed, self.observability)
+        if key in _TARGETS:
+            _TARGETS.move_to_end(key)
+            targets = _TARGETS[key]
         else:
             targets = self._compute_targets(scene)
-            self._targets[seed] = targets
-            while len(self._targets) > self.cache_size:
-                self._targets.popitem(last=False)
+            _TARGETS[key] = targets
+            while len(_TARGETS) > self.cache_size:
+                _TARGETS.popitem(last=False)
         return EpisodeScene(
             seed, self.config, scene.plants, scene.fruits, scene.collision_boxes, *targets, _scene=scene
         )

@@ -260,6 +260,17 @@ class BeliefMap:
             labels = labels_from_codes(torch.gather(self.occupancy, 1, safe), torch.gather(self.roi, 1, safe))
         return torch.where(flat >= 0, labels, torch.zeros_like(labels))
 
+    def labels_of(self, env: torch.Tensor, flat: torch.Tensor) -> torch.Tensor:
+        """Belief labels of the cells ``(env[i], flat[i])`` (any equal shapes; -1: unknown)."""
+        safe = flat.clamp(min=0)
+        if self.mode == "ideal":
+            packed = self.world.view(-1)[env * self.world.shape[1] + safe]
+            labels = torch.where(packed >= KNOWN_BIT, packed & LABEL_MASK, torch.zeros_like(packed))
+        else:
+            keys = env * self.occupancy.shape[1] + safe
+            labels = labels_from_codes(self.occupancy.view(-1)[keys], self.roi.view(-1)[keys])
+        return torch.where(flat >= 0, labels, torch.zeros_like(labels))
+
     def known_counts(self) -> torch.Tensor:
         """``(B, 4)`` number of cells with each belief label (a pass over the whole map)."""
         labels = self.labels().reshape(self.batch_size, -1).long()

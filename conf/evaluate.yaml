@@ -1,0 +1,28 @@
+# vpp-eval: policies on the same evaluation episodes (scenes and starts from the seed).
+defaults:
+  - env: p3d
+  - scene: default
+  - sensor: default
+  - reward: paper
+  - _self_
+
+policy: random          # random, perimeter, greedy_gain, learned; or a list: [random, perimeter]
+episodes: 30            # one per environment, run in parallel
+steps: 400
+seed: 0
+device: cpu
+checkpoint: null        # policy=learned: a vpp-train checkpoints/last.pt (its run's .hydra/ beside it)
+epsilon: 0.0            # policy=learned: 0 greedy; the paper evaluated with 0.15
+baselines:              # options of the learning-free policies
+  greedy_gain:
+    rays: 16            # rays across (x 3/4 down) of the lookahead view
+    roi_weight: 4.0     # weight of unknown cells next to known ROI
+
+hydra:
+  run:
+    dir: outputs/eval/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/eval_multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

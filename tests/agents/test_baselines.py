@@ -1,0 +1,66 @@
+"""Baseline policies: valid actions through one interface, perimeter walks, greedy gain picks the best view."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+import vpp
+from vpp.agents.baselines import BASELINES, GreedyGainPolicy, make_policy
+from vpp.world.belief import KNOWN_BIT
+
+TINY = {"world_size": [1.6, 1.6, 1.0], "resolution": 0.04, "num_plants": 2, "min_spacing": 0.1, "wall_margin": 0.05}
+TINY["plant_variants"] = 2
+
+
+@pytest.mark.parametrize("name", sorted(BASELINES))
+def test_every_baseline_returns_valid_actions(name):
+    env = vpp.make_env(num_envs=2, scene=TINY, max_steps=20, seed=1)
+    policy = make_policy(name, env, seed=0)
+    td = env.rollout(6, policy=policy, break_when_any_done=False)
+    actions = td["action"]
+    assert actions.shape == (2, 6) and actions.dtype == torch.int64
+    assert ((actions >= 0) & (actions < 10)).all()
+
+
+def test_unknown_policy_is_refused():
+    env = vpp.make_env(num_envs=1, scene=TINY)
+    with pytest.raises(ValueError, match="unknown policy 'smart'"):
+        make_policy("smart", env)
+
+
+def test_perimeter_visits_all_four_sides():
+    world = {"world_size": [2.0, 2.0, 1.0], "resolution": 0.05, "num_plants": 1, "wall_margin": 0.3}
+    env = vpp.make_env(num_envs=2, scene=world | {"plant_variants": 2}, max_steps=400, seed=3)
+    td = env.rollout(360, policy=make_policy("perimeter", env, seed=0), break_when_any_done=False)
+    for b in range(2):
+        xy = td["next", "pose"][b, :, :2]
+        sides = [(xy[:, 0] < 0.25).any(), (xy[:, 0] > 1.75).any(), (xy[:, 1] < 0.25).any(), (xy[:, 1] > 1.75).any()]
+        assert all(bool(s) for s in sides), f"env {b} missed a side"
+        # facing inward most of the time: the view points towards the centre half the steps or more
+        yaw = td["next", "pose"][b, :, 3]
+        towards = torch.stack((torch.cos(yaw), torch.sin(yaw)), -1) * (1.0 - xy)
+        assert (towards.sum(-1) > 0).float().mean() > 0.5
+
+
+def test_greedy_gain_picks_the_action_with_the_largest_gain():
+    env = vpp.make_env(num_envs=1, scene=TINY, seed=2)
+    env.reset()
+    base = env.base_env
+    base.pose[:] = torch.tensor([[0.3, 0.8, 0.5, 0.0, 0.0, 0.0]], dtype=torch.float64)  # looking along +x
+    nx, ny, nz = base.geometry.shape
+    world = base.belief.world
+    world |= KNOWN_BIT  # everything known ...
+    cell = torch.arange(nx * ny * nz)
+    x, y = cell // (ny * nz), (cell // nz) % ny
+    region = (y >= 30) & (x >= 10) & (x < 25)  # ... but a block on the camera's left (y > 1.2 m)
+    world[0, : cell.numel()][region] &= 0x7F
+    policy = GreedyGainPolicy(env, seed=0)
+    gains = policy.gains()[0]
+    names = base.actions.names
+    assert gains[names.index("yaw_left")] > gains[names.index("yaw_right")]
+    assert gains[names.index("yaw_left")] > gains[names.index("forward")]
+    assert gains.max() > 0 and gains[names.index("yaw_right")] >= 0
+    out = policy(TensorDict({}, batch_size=[1]))
+    assert out["action"].item() == int(gains.argmax())

@@ -1,0 +1,61 @@
+"""vpp-eval: same episodes for every policy; a smoke evaluation writes every output."""
+
+from __future__ import annotations
+
+import json
+
+import torch
+from hydra import compose, initialize_config_module
+
+import vpp
+from vpp.agents.baselines import make_policy
+from vpp.evaluate import run
+from vpp.evaluation.runner import run_episodes
+
+TINY = {"world_size": [1.6, 1.6, 1.0], "resolution": 0.04, "num_plants": 2, "min_spacing": 0.1, "wall_margin": 0.05}
+TINY["plant_variants"] = 2
+
+
+def test_same_seed_gives_identical_episodes_to_different_policies():
+    envs = [vpp.make_env(num_envs=3, scene=TINY, max_steps=10, seed=7) for _ in range(2)]
+    starts = [env.reset() for env in envs]
+    torch.testing.assert_close(starts[0]["pose"], starts[1]["pose"])
+    torch.testing.assert_close(starts[0]["observation_map"], starts[1]["observation_map"])
+    seeds = [[env.base_env.episode_scene(b).seed for b in range(3)] for env in envs]
+    assert seeds[0] == seeds[1]
+    a = run_episodes(envs[0], make_policy("random", envs[0], seed=0), 5)
+    b = run_episodes(envs[1], make_policy("perimeter", envs[1], seed=0), 5)
+    assert a["roi_observable"].shape == b["roi_observable"].shape == (3, 5)
+
+
+def _cfg(*overrides):
+    with initialize_config_module("vpp.conf", version_base="1.3"):
+        return compose("evaluate", overrides=["scene=small", "episodes=2", "steps=6", *overrides])
+
+
+def test_smoke_evaluation_writes_csv_json_table_and_plots(tmp_path):
+    summary = run(_cfg("policy=[random,perimeter,greedy_gain]"), tmp_path)
+    assert set(summary["policies"]) == {"random", "perimeter", "greedy_gain"}
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    for values in saved["policies"].values():
+        for key in ("roi_coverage", "occupied_coverage", "roi_coverage_ci", "occupied_coverage_ci", "roi_auc"):
+            assert key in values
+    rows = (tmp_path / "steps.csv").read_text().splitlines()
+    assert rows[0].startswith("policy,episode,step") and len(rows) == 1 + 3 * 2 * 6
+    assert "| greedy_gain |" in (tmp_path / "results.md").read_text()
+    for png in ("coverage.png", "trajectory.png", "observation_map.png"):
+        assert (tmp_path / png).stat().st_size > 5_000, png
+
+
+def test_learned_policy_from_a_training_checkpoint(tmp_path):
+    from vpp.train import run as train
+
+    with initialize_config_module("vpp.conf", version_base="1.3"):
+        train_cfg = compose("train", overrides=["experiment=smoke", "train.total_frames=40", "eval.steps=3"])
+    run_dir = tmp_path / "train"
+    (run_dir / ".hydra").mkdir(parents=True)
+    (run_dir / ".hydra" / "config.yaml").write_text(__import__("omegaconf").OmegaConf.to_yaml(train_cfg))
+    train(train_cfg, run_dir)
+    ckpt = run_dir / "checkpoints" / "last.pt"
+    summary = run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=0.15"), tmp_path / "eval")
+    assert list(summary["policies"]) == ["learned (eps 0.15)"]

@@ -1,0 +1,239 @@
+"""Learning-free policies behind one interface: a TensorDict module that writes ``action``.
+
+Every policy is made for one (transformed) P3D env by :func:`make_policy` and reads what
+it needs from it: ``random`` nothing, ``perimeter`` the camera poses and the workspace,
+``greedy_gain`` the belief (never the ground truth). Each keeps its own seeded random
+stream, so an evaluation is reproducible from its seed.
+
+>>> import vpp
+>>> tiny = {"world_size": [1.2, 1.2, 0.8], "resolution": 0.04, "num_plants": 1, "wall_margin": 0.1}
+>>> env = vpp.make_env(num_envs=2, scene=tiny | {"plant_variants": 2})
+>>> policy = make_policy("perimeter", env, seed=0)
+>>> policy(env.reset())["action"].shape
+torch.Size([2])
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase
+
+from vpp.envs.p3d import P3DEnv
+from vpp.sensor.camera import PinholeCamera, rotation_from_ypr, world_rays
+from vpp.world.labels import Label
+
+__all__ = ["BASELINES", "GreedyGainPolicy", "PerimeterPolicy", "RandomPolicy", "make_policy"]
+
+
+def _base(env: EnvBase) -> P3DEnv:
+    base = getattr(env, "base_env", env)
+    if not isinstance(base, P3DEnv):
+        raise ValueError(f"baseline policies need a P3D env, got {type(base).__name__}")
+    return base
+
+
+class _Policy(TensorDictModuleBase):
+    """Common part: the env it acts in, the action count, a seeded generator."""
+
+    in_keys: ClassVar[list] = []
+    out_keys: ClassVar[list] = ["action"]
+
+    def __init__(self, env: EnvBase, seed: int = 0) -> None:
+        super().__init__()
+        self.env = _base(env)
+        self.num_actions = len(self.env.actions)
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = self.act(tensordict).to(self.env.device)
+        tensordict.set("action", action.reshape(tensordict.batch_size))
+        return tensordict
+
+    def act(self, tensordict: TensorDictBase) -> torch.Tensor:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class RandomPolicy(_Policy):
+    """Uniform over the actions."""
+
+    def act(self, tensordict: TensorDictBase) -> torch.Tensor:
+        return torch.randint(self.num_actions, (self.env.batch_size[0],), generator=self.generator)
+
+
+class PerimeterPolicy(_Policy):
+    """Walks the workspace perimeter facing inward (the reference's baseline).
+
+    Per environment: turn so the nearest wall is behind, back up to it, then shift to
+    the right along the walls; at a corner turn left by 90 degrees (the next wall is then
+    behind). After each shift it makes two random turns, turns back, and steps back
+    towards the wall (turns come in steps, so the walk would otherwise drift inward).
+    """
+
+    def __init__(self, env: EnvBase, seed: int = 0) -> None:
+        super().__init__(env, seed)
+        names = self.env.actions.names
+        self.ids = {name: names.index(name) for name in names}
+        self.turn = self.env.actions.turn_step
+        B = self.env.batch_size[0]
+        self.phase = ["align"] * B
+        self.queue: list[list[int]] = [[] for _ in range(B)]
+        self.shifted = [False] * B
+        ids = self.ids
+        self._inverse = {
+            ids["yaw_left"]: ids["yaw_right"],
+            ids["yaw_right"]: ids["yaw_left"],
+            ids["pitch_up"]: ids["pitch_down"],
+            ids["pitch_down"]: ids["pitch_up"],
+        }
+
+    def _reset_rows(self, tensordict: TensorDictBase) -> None:
+        first = tensordict.get("is_init", None)
+        if first is None:
+            return
+        for b in torch.nonzero(first.reshape(-1)).reshape(-1).tolist():
+            self.phase[b], self.queue[b], self.shifted[b] = "align", [], False
+
+    def _inward_yaw(self, b: int) -> float:
+        """Yaw that faces away from the nearest wall (multiples of 90 degrees)."""
+        x, y = float(self.env.pose[b, 0]), float(self.env.pose[b, 1])
+        lo, hi = self.env._lower.cpu(), self.env._upper.cpu()
+        gaps = {0.0: x - float(lo[0]), math.pi: float(hi[0]) - x, math.pi / 2: y - float(lo[1])}
+        gaps[-math.pi / 2] = float(hi[1]) - y
+        return min(gaps, key=gaps.get)
+
+    def _turn_towards(self, b: int, target: float) -> int | None:
+        error = (target - float(self.env.pose[b, 3]) + math.pi) % (2 * math.pi) - math.pi
+        if abs(error) <= self.turn / 2:
+            return None
+        return self.ids["yaw_left"] if error > 0 else self.ids["yaw_right"]
+
+    def act(self, tensordict: TensorDictBase) -> torch.Tensor:
+        self._reset_rows(tensordict)
+        collided = tensordict.get("collision", torch.zeros(self.env.batch_size[0], 1, dtype=torch.bool)).reshape(-1)
+        actions = []
+        for b in range(self.env.batch_size[0]):
+            actions.append(self._act_one(b, bool(collided[b])))
+        return torch.tensor(actions)
+
+    def _act_one(self, b: int, collided: bool) -> int:
+        if self.queue[b]:
+            return self.queue[b].pop(0)
+        pitch = float(self.env.pose[b, 4])
+        if abs(pitch) > self.turn / 2:  # keep level while walking
+            return self.ids["pitch_up"] if pitch > 0 else self.ids["pitch_down"]
+        if self.phase[b] == "align":
+            turn = self._turn_towards(b, self._inward_yaw(b))
+            if turn is not None:
+                return turn
+            self.phase[b] = "back"
+        if self.phase[b] == "back":
+            if not collided:
+                return self.ids["backward"]
+            self.phase[b] = "walk"
+        # walking: judge the last shift by its collision flag. Refused: a corner, so turn
+        # left by 90 degrees (the next wall is then behind). Executed: two random turns,
+        # then back. Then shift right again.
+        if self.shifted[b]:
+            self.shifted[b] = False
+            if collided:
+                self.queue[b] = [self.ids["yaw_left"]] * (round(math.pi / 2 / self.turn) - 1)
+                return self.ids["yaw_left"]
+            looks = [self.ids[n] for n in ("yaw_left", "yaw_right", "pitch_up", "pitch_down")]
+            picks = [looks[int(i)] for i in torch.randint(len(looks), (2,), generator=self.generator)]
+            # ... and a step back towards the wall, so an imperfect yaw (turns come in
+            # steps) does not let the walk drift into the room.
+            self.queue[b] = [picks[1], *[self._inverse[p] for p in reversed(picks)], self.ids["backward"]]
+            return picks[0]
+        self.shifted[b] = True
+        return self.ids["right"]
+
+
+class GreedyGainPolicy(_Policy):
+    """One-step lookahead: the action whose next view sees the most unknown cells.
+
+    For each action the camera's rays (subsampled to ``rays`` x ``rays * 3 / 4``) are
+    sampled every cell from the candidate pose through the current *belief*; a ray counts
+    the unknown cells before the first known solid cell, and unknown cells next to known
+    ROI count ``roi_weight`` times more. Refused moves score nothing.
+    """
+
+    def __init__(self, env: EnvBase, seed: int = 0, rays: int = 16, roi_weight: float = 4.0) -> None:
+        super().__init__(env, seed)
+        cam = self.env.camera.camera
+        self.camera = PinholeCamera(
+            h_fov_deg=cam.h_fov_deg,
+            v_fov_deg=cam.v_fov_deg,
+            width=rays,
+            height=max(1, rays * 3 // 4),
+            max_range=cam.max_range,
+        )
+        self.roi_weight = float(roi_weight)
+        geo = self.env.geometry
+        self.samples = torch.arange(0.5, cam.max_range / geo.resolution, 1.0, dtype=torch.float64) * geo.resolution
+
+    def gains(self) -> torch.Tensor:
+        """``(B, A)`` expected gain of every action from the current poses."""
+        env, geo = self.env, self.env.geometry
+        B, A = env.batch_size[0], self.num_actions
+        pose = env.pose.repeat_interleave(A, 0)
+        action = torch.arange(A, device=env.device).repeat(B)
+        candidate = env.actions.apply(pose, action)
+        env_of = torch.arange(B, device=env.device).repeat_interleave(A)
+        blocked = env.actions.is_move(action) & ~env.move_allowed(candidate[:, :3], env_of)
+        dirs = world_rays(self.camera, rotation_from_ypr(candidate[:, 3:6]))  # (B A, R, 3)
+        points = candidate[:, None, None, :3] + dirs[:, :, None] * self.samples.to(env.device)[None, None, :, None]
+        cells = geo.world_to_cell(points)
+        inside = geo.contains_cell(cells)
+        flat = torch.where(inside, geo.flat_index(cells.clamp(min=0)), torch.full_like(inside, -1, dtype=torch.long))
+        labels = self._labels(env_of, flat)
+        solid = labels >= Label.OCCUPIED
+        before = torch.cumsum(solid.long(), dim=-1) == 0  # up to the first known solid
+        unknown = (labels == Label.UNKNOWN) & inside & before
+        near_roi = self._next_to_roi(env_of, cells, unknown)
+        score = (unknown.float() + (self.roi_weight - 1.0) * near_roi.float()).sum(dim=(-1, -2))
+        score = torch.where(blocked, torch.full_like(score, -1.0), score)
+        return score.reshape(B, A)
+
+    def _labels(self, env_of: torch.Tensor, flat: torch.Tensor) -> torch.Tensor:
+        """Belief labels at ``flat`` ``(B A, ...)`` (rows grouped by env); -1 reads unknown."""
+        shape = flat.shape
+        return self.env.belief.labels_at(flat.reshape(self.env.batch_size[0], -1)).reshape(shape)
+
+    def _next_to_roi(self, env_of: torch.Tensor, cells: torch.Tensor, unknown: torch.Tensor) -> torch.Tensor:
+        """Which of the counted unknown samples have a face neighbour believed ROI."""
+        geo = self.env.geometry
+        B = self.env.batch_size[0]
+        per_env = unknown.reshape(B, -1)
+        env, index = torch.nonzero(per_env, as_tuple=True)  # only the counted samples
+        picked = cells.reshape(B, -1, 3)[env, index]
+        near = torch.zeros(env.numel(), dtype=torch.bool, device=unknown.device)
+        for axis in range(3):
+            for step in (-1, 1):
+                shifted = picked.clone()
+                shifted[:, axis] += step
+                ok = geo.contains_cell(shifted)
+                flat = torch.where(ok, geo.flat_index(shifted.clamp(min=0)), -1)
+                near |= self.env.belief.labels_of(env, flat) == Label.ROI
+        out = torch.zeros_like(per_env)
+        out[env, index] = near
+        return out.reshape(unknown.shape)
+
+    def act(self, tensordict: TensorDictBase) -> torch.Tensor:
+        gains = self.gains()
+        noise = torch.rand(gains.shape, generator=self.generator).to(gains.device) * 1e-3  # random tie-break
+        return (gains + noise).argmax(dim=-1).cpu()
+
+
+BASELINES = {"random": RandomPolicy, "perimeter": PerimeterPolicy, "greedy_gain": GreedyGainPolicy}
+
+
+def make_policy(name: str, env: EnvBase, seed: int = 0, **kwargs) -> _Policy:
+    """A baseline policy by name (``random``, ``perimeter``, ``greedy_gain``) for ``env``."""
+    if name not in BASELINES:
+        raise ValueError(f"unknown policy {name!r}: known baselines are {sorted(BASELINES)} (and 'learned')")
+    return BASELINES[name](env, seed=seed, **kwargs)

@@ -1,0 +1,121 @@
+"""``vpp-eval``: policies on the same evaluation episodes, with the paper's metrics and figures.
+
+    vpp-eval policy=random episodes=30 steps=400 seed=0
+    vpp-eval policy=[random,perimeter,greedy_gain]            # one comparison, one plot
+    vpp-eval policy=learned checkpoint=outputs/train/<run>/checkpoints/last.pt epsilon=0.15
+    vpp-eval -m policy=random,perimeter                       # one run directory per policy
+
+Scenes and start poses come from ``seed`` alone, so every policy plays exactly the same
+episodes. The run directory gets ``steps.csv`` (every step of every episode),
+``summary.json`` (per policy: ``roi_coverage``, ``occupied_coverage`` of observable cells
+with their 95 % half-widths ``*_ci``, ``roi_auc``, collisions, path length, decision
+time), ``results.md`` (the table), ``coverage.png`` (coverage vs step with bands, the
+paper's Fig. 6), ``trajectory.png`` (the first policy's first episode, Fig. 7a) and
+``observation_map.png`` (its last observation map, Fig. 4).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, ListConfig, OmegaConf
+from tensordict import TensorDict
+from tensordict.nn import TensorDictSequential
+from torchrl.modules import EGreedyModule
+from tqdm.auto import tqdm
+
+from vpp.agents import DQNAgent, DQNConfig
+from vpp.agents.baselines import BASELINES, make_policy
+from vpp.evaluation.runner import run_episodes, write_results
+from vpp.make import make_env
+from vpp.models import build_qnet
+from vpp.transforms import ObservationMap
+from vpp.viz import plot_coverage_curves, plot_observation_map, plot_trajectory
+
+
+def _env(cfg: DictConfig):
+    kwargs = OmegaConf.to_container(cfg.env, resolve=True)
+    kwargs.update(num_envs=int(cfg.episodes), max_steps=int(cfg.steps), scene_pool=None)
+    return make_env(
+        scene=cfg.scene, sensor=cfg.sensor, reward=cfg.reward, device=cfg.device, seed=int(cfg.seed), **kwargs
+    )
+
+
+def learned_policy(checkpoint: str | Path, env, epsilon: float = 0.0, device: str = "cpu"):
+    """The Q-network of a ``vpp-train`` checkpoint as a policy (greedy, or epsilon-greedy)."""
+    path = Path(checkpoint)
+    run_config = path.parent.parent / ".hydra" / "config.yaml"
+    if not path.is_file():
+        raise ValueError(f"checkpoint {path} does not exist")
+    if not run_config.is_file():
+        raise ValueError(f"no training config beside the checkpoint (expected {run_config})")
+    train_cfg = OmegaConf.load(run_config)
+    shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in ("observation_map", "pose_history")}
+    qnet = build_qnet(train_cfg.network.modules, shapes, int(env.action_spec.space.n), head=train_cfg.network.head)
+    agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, DQNConfig(), device=device)
+    state = torch.load(path, map_location=device, weights_only=False)
+    agent.loss.load_state_dict(state["agent"]["loss"])
+    if epsilon <= 0:
+        return agent.actor
+    noise = EGreedyModule(agent.exploration.spec, eps_init=epsilon, eps_end=epsilon)
+    return TensorDictSequential(agent.actor, noise)
+
+
+def _policies(cfg: DictConfig) -> list[str]:
+    names = list(cfg.policy) if isinstance(cfg.policy, ListConfig | list | tuple) else [str(cfg.policy)]
+    known = [*BASELINES, "learned"]
+    for name in names:
+        if name not in known:
+            raise ValueError(f"policy: unknown {name!r}; known: {known}")
+    if "learned" in names and not cfg.checkpoint:
+        raise ValueError("policy=learned needs checkpoint=<path to a vpp-train checkpoints/last.pt>")
+    if int(cfg.episodes) < 1 or int(cfg.steps) < 1:
+        raise ValueError(f"episodes and steps must be >= 1, got {cfg.episodes}, {cfg.steps}")
+    return names
+
+
+def run(cfg: DictConfig, out_dir: Path) -> dict:
+    """Evaluate every policy of ``cfg.policy`` on the same episodes; write the results."""
+    names = _policies(cfg)
+    results, first_env = {}, None
+    for name in tqdm(names, desc="policies", disable=len(names) == 1):
+        env = _env(cfg)
+        if name == "learned":
+            label = "learned" if cfg.epsilon <= 0 else f"learned (eps {cfg.epsilon})"
+            policy = learned_policy(cfg.checkpoint, env, float(cfg.epsilon), cfg.device)
+        else:
+            label = name
+            chosen = cfg.baselines.get(name)
+            options = OmegaConf.to_container(chosen, resolve=True) if chosen is not None else {}
+            policy = make_policy(name, env, seed=int(cfg.seed), **options)
+        results[label] = run_episodes(env, policy, int(cfg.steps))
+        first_env = first_env or env
+    meta = {"episodes": int(cfg.episodes), "steps": int(cfg.steps), "seed": int(cfg.seed), "policies": names}
+    summary = write_results(out_dir, results, meta)
+    curves = {name: {k: r[k] for k in ("roi_observable", "occupied_observable")} for name, r in results.items()}
+    plot_coverage_curves(curves, out_dir / "coverage.png", title=f"{cfg.episodes} episodes of {cfg.steps} steps")
+    first = next(iter(results))
+    base = first_env.base_env
+    plot_trajectory(base.episode_scene(0).scene, results[first]["pose"][0], out_dir / "trajectory.png", title=first)
+    # The first policy's last observation map of episode 0, from the env's own transform.
+    transform = next(t for t in first_env.transform if isinstance(t, ObservationMap))
+    state = TensorDict({"pose": base.pose.to(torch.float32)}, batch_size=base.batch_size)
+    state.set_non_tensor("belief", base.belief)
+    obs_map = transform.observation_map(state)[0]
+    plot_observation_map(obs_map, out_dir / "observation_map.png", title=f"{first}: last observation map")
+    print((out_dir / "results.md").read_text())
+    print(f"results in {out_dir}")
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path="pkg://vpp.conf", config_name="evaluate")
+def main(cfg: DictConfig) -> float:
+    summary = run(cfg, Path(HydraConfig.get().runtime.output_dir))
+    return next(iter(summary["policies"].values()))["roi_coverage"]
+
+
+if __name__ == "__main__":
+    main()

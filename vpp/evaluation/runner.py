@@ -1,0 +1,121 @@
+"""Evaluate policies episode by episode: the same scenes and starts for every policy.
+
+:func:`run_episodes` plays one episode per environment of an env built from the seed, so
+two policies evaluated with the same ``make_env`` see identical episodes. Per step it
+records the coverage of all and of observable cells, free cells found, collisions, path
+length and the policy's decision time; :func:`summarise` turns that into the per-policy
+figures (final coverage and area under the curve, mean with a 95 % interval);
+:func:`write_results` writes the per-step CSV, ``summary.json`` and a Markdown table.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
+
+from vpp.envs.p3d import COVERAGE_KEYS
+from vpp.evaluation.metrics import area_under_curve, mean_ci
+
+__all__ = ["run_episodes", "summarise", "write_results"]
+
+
+class _Timed:
+    """Wraps a policy to measure its decision time per call."""
+
+    def __init__(self, policy: Callable) -> None:
+        self.policy, self.seconds = policy, []
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        start = time.perf_counter()
+        out = self.policy(td)
+        self.seconds.append(time.perf_counter() - start)
+        return out
+
+
+def run_episodes(env: EnvBase, policy: Callable, steps: int) -> dict[str, torch.Tensor]:
+    """One episode of ``steps`` steps per environment of ``env`` under ``policy``.
+
+    Returns ``(episodes, steps)`` tensors: each coverage key, ``new_free``, ``collision``,
+    ``path_length`` (cumulative metres), ``decision_ms`` (per env, per step), and
+    ``pose`` ``(episodes, steps, 6)``. A terminated episode keeps its final values.
+    """
+    timed = _Timed(policy)
+    with torch.no_grad():
+        first = env.reset()
+        td = env.rollout(steps, policy=timed, tensordict=first, break_when_any_done=False, auto_reset=False)
+    nxt = td["next"]
+    out = {key: nxt["coverage", key].squeeze(-1).cpu() for key in COVERAGE_KEYS}
+    out["new_free"] = nxt["new_free"].squeeze(-1).cpu()
+    out["collision"] = nxt["collision"].squeeze(-1).cpu()
+    pose = nxt["pose"].cpu()
+    start = td["pose"][:, :1].cpu()
+    moves = torch.cat((start, pose), dim=1)[:, :, :3].diff(dim=1).norm(dim=-1)
+    out["path_length"] = moves.cumsum(dim=1)
+    per_step = torch.tensor(timed.seconds, dtype=torch.float64) * 1e3 / env.batch_size[0]
+    out["decision_ms"] = per_step[: pose.shape[1]].expand(pose.shape[0], -1).clone()
+    out["pose"] = pose
+    # After a termination the env is done; hold the last values (no auto-reset here).
+    done = nxt["done"].squeeze(-1).cpu()
+    ended = (torch.cumsum(done.long(), dim=1) - done.long()) > 0
+    for key in COVERAGE_KEYS:
+        out[key] = torch.where(ended, out[key].cummax(dim=1).values, out[key])
+    return out
+
+
+def summarise(records: Mapping[str, torch.Tensor]) -> dict[str, float]:
+    """Per-policy figures: final coverage (observable and all), AUC, means with 95 % CI."""
+    summary: dict[str, float] = {}
+    for name, key in (("roi", "roi_observable"), ("occupied", "occupied_observable")):
+        mean, half = mean_ci(records[key][:, -1])
+        summary[f"{name}_coverage"], summary[f"{name}_coverage_ci"] = mean, half
+        mean, half = mean_ci(area_under_curve(records[key]))
+        summary[f"{name}_auc"], summary[f"{name}_auc_ci"] = mean, half
+        summary[f"{name}_coverage_all"] = mean_ci(records[key.removesuffix("_observable")][:, -1])[0]
+    summary["collisions"] = mean_ci(records["collision"].sum(1).double())[0]
+    summary["path_length_m"] = mean_ci(records["path_length"][:, -1])[0]
+    summary["free_cells"] = mean_ci(records["new_free"].sum(1).double())[0]
+    summary["decision_ms"] = float(records["decision_ms"].mean())
+    summary["episodes"] = int(records["roi_observable"].shape[0])
+    summary["steps"] = int(records["roi_observable"].shape[1])
+    return summary
+
+
+def write_results(out_dir: str | Path, results: Mapping[str, Mapping[str, torch.Tensor]], meta: dict) -> dict:
+    """Write ``steps.csv``, ``summary.json`` and ``results.md``; returns the summary."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    columns = [*COVERAGE_KEYS, "new_free", "collision", "path_length", "decision_ms"]
+    with open(out_dir / "steps.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["policy", "episode", "step", *columns])
+        for policy, records in results.items():
+            episodes, steps = records["roi_observable"].shape
+            for e in range(episodes):
+                for t in range(steps):
+                    writer.writerow([policy, e, t + 1, *(float(records[c][e, t]) for c in columns)])
+    summary = {"meta": meta, "policies": {name: summarise(records) for name, records in results.items()}}
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    lines = [
+        "| policy | ROI coverage | occupied coverage | ROI AUC | collisions | path (m) | decision (ms) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, s in summary["policies"].items():
+        lines.append(
+            f"| {name} | {s['roi_coverage']:.3f} ± {s['roi_coverage_ci']:.3f} | "
+            f"{s['occupied_coverage']:.3f} ± {s['occupied_coverage_ci']:.3f} | {s['roi_auc']:.3f} | "
+            f"{s['collisions']:.1f} | {s['path_length_m']:.1f} | {s['decision_ms']:.2f} |"
+        )
+    lines.append("")
+    lines.append(
+        f"Coverage of observable cells after {meta.get('steps')} steps, mean ± 95 % CI over "
+        f"{meta.get('episodes')} episodes (seed {meta.get('seed')})."
+    )
+    (out_dir / "results.md").write_text("\n".join(lines) + "\n")
+    return summary
