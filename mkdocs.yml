@@ -12,6 +12,7 @@ nav:
       - The environment: concepts/environment.md
       - The observation map: concepts/observation-map.md
       - Networks and learning: concepts/learning.md
+      - Evaluation: concepts/evaluation.md
   - Architecture: architecture.md
   - Performance: performance.md
 markdown_extensions:
