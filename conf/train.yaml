@@ -21,6 +21,12 @@ env:
   num_envs: 4
   scene_pool: 16       # the short run reuses 16 layouts (observability is cached per layout)
 
+reward:
+  # The paper's weights give rewards of 1e3 to 1e4 per step; scaled down for the learner.
+  # At the same 6,000 frames its training episodes found 0.50-0.74 of the ROI against
+  # 0.28-0.43 unscaled (docs: networks and learning).
+  scale: 0.001
+
 train:
   total_frames: 6000
   checkpoint_every: 2000
