@@ -24,27 +24,11 @@ import os
 import time
 
 import torch
+from process_memory import reset_peak, status_mb
 
 from vpp.scene import SceneConfig, make_scene
 from vpp.sensor import DepthCamera, PinholeCamera, pack_labels, rotation_from_ypr
 from vpp.world import BeliefMap
-
-
-def _status_mb(key: str) -> float:
-    """A memory figure of this process from /proc/self/status (``VmRSS``, ``VmHWM``), in MB."""
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(key + ":"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-def _reset_peak() -> None:
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")  # resets the peak resident set size (VmHWM)
-    except OSError:
-        pass
 
 
 def random_walk_step(position, ypr, boxes, upper, gen):
@@ -102,8 +86,8 @@ def run(device: str, batch: int, steps: int, scenes: list, mode: str = "ideal") 
         torch.cuda.reset_peak_memory_stats()
         base = torch.cuda.memory_allocated()
     else:
-        _reset_peak()
-        base = _status_mb("VmRSS")
+        reset_peak()
+        base = status_mb("VmRSS")
     belief = BeliefMap(geometry, batch_size=batch, mode=mode, device=device)
     packed = None
     if mode == "ideal":
@@ -123,7 +107,7 @@ def run(device: str, batch: int, steps: int, scenes: list, mode: str = "ideal") 
             times.append(time.perf_counter() - t)
         cells += int(scan.new_counts.sum())
         pos, ypr = random_walk_step(pos, ypr, boxes, upper, gen)
-    mem = (torch.cuda.max_memory_allocated() - base) / 2**20 if device == "cuda" else _status_mb("VmHWM") - base
+    mem = (torch.cuda.max_memory_allocated() - base) / 2**20 if device == "cuda" else status_mb("VmHWM") - base
     mean = sum(times) / len(times)
     rays = batch * camera.camera.num_rays
     return {

@@ -26,6 +26,7 @@ import time
 from collections import defaultdict
 
 import torch
+from process_memory import reset_peak, status_mb
 from torchrl.envs.utils import step_mdp
 
 import vpp
@@ -36,22 +37,6 @@ _STAGE_OF_TRANSFORM = {
     "VisitMap": "visit_map",
     "ExplorationReward": "reward",
 }
-
-
-def _status_mb(key: str) -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(key + ":"):
-                return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-def _reset_peak() -> None:
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-    except OSError:
-        pass
 
 
 class StageClock:
@@ -95,8 +80,8 @@ def run(device: str, batch: int, steps: int) -> dict:
         torch.cuda.reset_peak_memory_stats()
         base = torch.cuda.memory_allocated()
     else:
-        _reset_peak()
-        base = _status_mb("VmRSS")
+        reset_peak()
+        base = status_mb("VmRSS")
     env = vpp.make_env(num_envs=batch, device=device, scene_pool=4, max_steps=10_000)
     clock = StageClock(dev)
     clock.wrap(env.base_env.camera, "scan", "camera")
@@ -123,7 +108,7 @@ def run(device: str, batch: int, steps: int) -> dict:
         mem = (torch.cuda.max_memory_allocated() - base) / 2**20
         resident = (torch.cuda.memory_allocated() - base) / 2**20
     else:
-        mem, resident = _status_mb("VmHWM") - base, _status_mb("VmRSS") - base
+        mem, resident = status_mb("VmHWM") - base, status_mb("VmRSS") - base
     mean = sum(times) / len(times)
     stages = {k: v / len(times) for k, v in clock.seconds.items()}
     stages["other"] = max(0.0, mean - sum(stages.values()))
