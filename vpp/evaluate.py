@@ -23,24 +23,20 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDict
-from tensordict.nn import TensorDictSequential
-from torchrl.modules import EGreedyModule
 from tqdm.auto import tqdm
 
-from vpp.agents import DQNAgent, DQNConfig
+from vpp.agents import DQNAgent, DQNConfig, with_epsilon
 from vpp.agents.baselines import BASELINES, make_policy
 from vpp.evaluation.runner import run_episodes, write_results
-from vpp.make import make_env
-from vpp.models import build_qnet
+from vpp.train import env_from_config, qnet_from_config
 from vpp.transforms import ObservationMap
 from vpp.viz import plot_coverage_curves, plot_observation_map, plot_trajectory
 
 
 def _env(cfg: DictConfig):
-    kwargs = OmegaConf.to_container(cfg.env, resolve=True)
-    kwargs.update(num_envs=int(cfg.episodes), max_steps=int(cfg.steps), scene_pool=None)
-    return make_env(
-        scene=cfg.scene, sensor=cfg.sensor, reward=cfg.reward, device=cfg.device, seed=int(cfg.seed), **kwargs
+    """One environment per episode; scenes and starts from the seed alone."""
+    return env_from_config(
+        cfg, num_envs=int(cfg.episodes), max_steps=int(cfg.steps), scene_pool=None, seed=int(cfg.seed)
     )
 
 
@@ -52,16 +48,11 @@ def learned_policy(checkpoint: str | Path, env, epsilon: float = 0.0, device: st
         raise ValueError(f"checkpoint {path} does not exist")
     if not run_config.is_file():
         raise ValueError(f"no training config beside the checkpoint (expected {run_config})")
-    train_cfg = OmegaConf.load(run_config)
-    shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in ("observation_map", "pose_history")}
-    qnet = build_qnet(train_cfg.network.modules, shapes, int(env.action_spec.space.n), head=train_cfg.network.head)
+    qnet = qnet_from_config(OmegaConf.load(run_config).network, env)
     agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, DQNConfig(), device=device)
     state = torch.load(path, map_location=device, weights_only=False)
     agent.loss.load_state_dict(state["agent"]["loss"])
-    if epsilon <= 0:
-        return agent.actor
-    noise = EGreedyModule(agent.exploration.spec, eps_init=epsilon, eps_end=epsilon)
-    return TensorDictSequential(agent.actor, noise)
+    return agent.actor if epsilon <= 0 else with_epsilon(agent, epsilon)
 
 
 def _policies(cfg: DictConfig) -> list[str]:
@@ -92,7 +83,8 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
             options = OmegaConf.to_container(chosen, resolve=True) if chosen is not None else {}
             policy = make_policy(name, env, seed=int(cfg.seed), **options)
         results[label] = run_episodes(env, policy, int(cfg.steps))
-        first_env = first_env or env
+        if first_env is None:
+            first_env = env
     meta = {"episodes": int(cfg.episodes), "steps": int(cfg.steps), "seed": int(cfg.seed), "policies": names}
     summary = write_results(out_dir, results, meta)
     curves = {name: {k: r[k] for k in ("roi_observable", "occupied_observable")} for name, r in results.items()}

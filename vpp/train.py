@@ -23,13 +23,13 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
-from tensordict.nn import TensorDictSequential
-from torchrl.modules import EGreedyModule
 from torchrl.record.loggers import get_logger
 
-from vpp.agents import DQNAgent, DQNConfig
+from vpp.agents import DQNAgent, DQNConfig, with_epsilon
+from vpp.agents.baselines import make_policy
 from vpp.agents.trainer import TrainConfig, train
-from vpp.evaluation import coverage_curves
+from vpp.envs import COVERAGE_KEYS
+from vpp.evaluation.runner import run_episodes
 from vpp.make import make_env
 from vpp.models import build_qnet
 from vpp.viz import plot_coverage_curves
@@ -60,9 +60,16 @@ def validate(cfg: DictConfig) -> None:
         raise ValueError(f"eval.episodes and eval.steps must be >= 1, got {cfg.eval.episodes}, {cfg.eval.steps}")
 
 
-def _env(cfg: DictConfig, **overrides):
+def env_from_config(cfg: DictConfig, **overrides):
+    """The env of a run's config (``env``, ``scene``, ``sensor``, ``reward``, ``device``)."""
     kwargs = {**OmegaConf.to_container(cfg.env, resolve=True), **overrides}
     return make_env(scene=cfg.scene, sensor=cfg.sensor, reward=cfg.reward, device=cfg.device, **kwargs)
+
+
+def qnet_from_config(network: DictConfig, env):
+    """The Q-network of a ``network`` config group, shaped for ``env``'s inputs and actions."""
+    shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in INPUT_KEYS}
+    return build_qnet(network.modules, shapes, int(env.action_spec.space.n), head=network.head)
 
 
 def _logger(cfg: DictConfig, out_dir: Path):
@@ -78,9 +85,8 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     agent_config = _dataclass(DQNConfig, cfg.agent, "agent")
     train_config = _dataclass(TrainConfig, cfg.train, "train")
     torch.manual_seed(int(cfg.seed))
-    env = _env(cfg, seed=int(cfg.seed))
-    shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in INPUT_KEYS}
-    qnet = build_qnet(cfg.network.modules, shapes, int(env.action_spec.space.n), head=cfg.network.head)
+    env = env_from_config(cfg, seed=int(cfg.seed))
+    qnet = qnet_from_config(cfg.network, env)
     agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, agent_config, device=cfg.device)
     logger = _logger(cfg, out_dir)
     summary = train(env, agent, list(qnet.in_keys), train_config, out_dir, logger=logger, resume=bool(cfg.resume))
@@ -89,18 +95,16 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     # Greedy policy and random policy on the same evaluation scenes and start poses.
     episodes, steps, seed = int(cfg.eval.episodes), int(cfg.eval.steps), int(cfg.eval.seed)
 
-    def make_eval_env():
-        return _env(cfg, num_envs=episodes, max_steps=steps, seed=seed, scene_pool=None)
-
-    # The paper evaluated with epsilon 0.15: a greedy policy can lock into a loop (e.g. a
-    # refused move repeated forever), a little noise gets it out.
-    spec = agent.exploration.spec
-    noisy = TensorDictSequential(agent.actor, EGreedyModule(spec, eps_init=EVAL_EPSILON, eps_end=EVAL_EPSILON))
-    curves = {
-        "learned (greedy)": coverage_curves(make_eval_env, agent.actor, steps),
-        f"learned (eps {EVAL_EPSILON})": coverage_curves(make_eval_env, noisy, steps),
-        "random": coverage_curves(make_eval_env, None, steps),
+    policies = {
+        "learned (greedy)": lambda env: agent.actor,
+        f"learned (eps {EVAL_EPSILON})": lambda env: with_epsilon(agent, EVAL_EPSILON),
+        "random": lambda env: make_policy("random", env, seed=seed),
     }
+    curves = {}
+    for name, make_policy_for in policies.items():
+        eval_env = env_from_config(cfg, num_envs=episodes, max_steps=steps, seed=seed, scene_pool=None)
+        records = run_episodes(eval_env, make_policy_for(eval_env), steps)
+        curves[name] = {key: records[key] for key in COVERAGE_KEYS}
     final = {
         name: {key: float(value[:, -1].mean()) for key, value in by_key.items()} for name, by_key in curves.items()
     }

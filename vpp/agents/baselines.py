@@ -190,21 +190,21 @@ class GreedyGainPolicy(_Policy):
         cells = geo.world_to_cell(points)
         inside = geo.contains_cell(cells)
         flat = torch.where(inside, geo.flat_index(cells.clamp(min=0)), torch.full_like(inside, -1, dtype=torch.long))
-        labels = self._labels(env_of, flat)
+        labels = self._labels(flat)
         solid = labels >= Label.OCCUPIED
         before = torch.cumsum(solid.long(), dim=-1) == 0  # up to the first known solid
         unknown = (labels == Label.UNKNOWN) & inside & before
-        near_roi = self._next_to_roi(env_of, cells, unknown)
+        near_roi = self._next_to_roi(cells, unknown)
         score = (unknown.float() + (self.roi_weight - 1.0) * near_roi.float()).sum(dim=(-1, -2))
         score = torch.where(blocked, torch.full_like(score, -1.0), score)
         return score.reshape(B, A)
 
-    def _labels(self, env_of: torch.Tensor, flat: torch.Tensor) -> torch.Tensor:
+    def _labels(self, flat: torch.Tensor) -> torch.Tensor:
         """Belief labels at ``flat`` ``(B A, ...)`` (rows grouped by env); -1 reads unknown."""
         shape = flat.shape
         return self.env.belief.labels_at(flat.reshape(self.env.batch_size[0], -1)).reshape(shape)
 
-    def _next_to_roi(self, env_of: torch.Tensor, cells: torch.Tensor, unknown: torch.Tensor) -> torch.Tensor:
+    def _next_to_roi(self, cells: torch.Tensor, unknown: torch.Tensor) -> torch.Tensor:
         """Which of the counted unknown samples have a face neighbour believed ROI."""
         geo = self.env.geometry
         B = self.env.batch_size[0]

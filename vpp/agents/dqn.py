@@ -40,7 +40,7 @@ from torchrl.envs import MultiStepTransform
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
-__all__ = ["DQNAgent", "DQNConfig"]
+__all__ = ["DQNAgent", "DQNConfig", "with_epsilon"]
 
 
 @dataclass
@@ -269,3 +269,13 @@ class DQNAgent:
         self.episodes = int(state["episodes"])
         if self.config.prioritized:
             self.buffer.sampler.beta = float(state["beta"])
+
+
+def with_epsilon(agent: DQNAgent, epsilon: float) -> TensorDictSequential:
+    """The agent's greedy actor with a fixed exploration rate (the paper evaluated with 0.15).
+
+    A greedy policy can lock into a loop (a refused move repeated forever); a little noise
+    gets it out.
+    """
+    noise = EGreedyModule(agent.exploration.spec, eps_init=epsilon, eps_end=epsilon, device=agent.device)
+    return TensorDictSequential(agent.actor, noise)

@@ -1,5 +1,6 @@
 """Evaluation: episodes, metrics and comparisons of policies on the same scenes."""
 
-from vpp.evaluation.episodes import coverage_curves
+from vpp.evaluation.metrics import area_under_curve, mean_ci
+from vpp.evaluation.runner import run_episodes, summarise, write_results
 
-__all__ = ["coverage_curves"]
+__all__ = ["area_under_curve", "mean_ci", "run_episodes", "summarise", "write_results"]

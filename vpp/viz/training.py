@@ -29,7 +29,7 @@ def plot_coverage_curves(
     Args:
         curves: per policy name, coverage tensors ``(episodes, steps)`` by key
             (``roi_observable``, ``occupied_observable``), as
-            :func:`vpp.evaluation.coverage_curves` returns them.
+            :func:`vpp.evaluation.run_episodes` records them.
         path: write a PNG there.
         title: the figure's title.
     """
