@@ -225,12 +225,11 @@ class P3DEnv(EnvBase):
         """Per class: all target cells ``(B, K)`` (-1 padded), which are observable, totals."""
         out = {}
         for name in ("roi", "occupied"):
-            cells = [getattr(e, name) for e in self._episodes]  # type: ignore[union-attr]
-            seen = [torch.isin(c, getattr(e, name + "_observable")) for c, e in zip(cells, self._episodes, strict=True)]
-            padded = _pad_rows(cells, self.device)
+            padded = _pad_rows([getattr(e, name) for e in self._episodes], self.device)  # type: ignore[union-attr]
             observable = torch.zeros_like(padded, dtype=torch.bool)
-            for i, s in enumerate(seen):
-                observable[i, : s.numel()] = s.to(self.device)
+            for i, episode in enumerate(self._episodes):
+                seen = getattr(episode, name + "_is_observable")
+                observable[i, : seen.numel()] = seen.to(self.device)
             out[name] = padded
             out[name + "_is_observable"] = observable
             out[name + "_total"] = (padded >= 0).sum(1)

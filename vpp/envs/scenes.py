@@ -49,7 +49,8 @@ class EpisodeScene:
         plants, fruits: the placed plants and their fruits (world metres).
         collision_boxes: ``(P, 2, 3)`` plant boxes.
         roi, occupied: flat indices of the true ROI and occupied (not ROI) cells.
-        roi_observable, occupied_observable: those of them some camera pose can see.
+        roi_is_observable, occupied_is_observable: per such cell, whether some camera pose
+            can see it (``roi_observable`` and ``occupied_observable`` list those cells).
     """
 
     seed: int
@@ -59,9 +60,19 @@ class EpisodeScene:
     collision_boxes: torch.Tensor
     roi: torch.Tensor
     occupied: torch.Tensor
-    roi_observable: torch.Tensor
-    occupied_observable: torch.Tensor
+    roi_is_observable: torch.Tensor
+    occupied_is_observable: torch.Tensor
     _scene: Scene | None = field(default=None, repr=False)
+
+    @property
+    def roi_observable(self) -> torch.Tensor:
+        """Flat indices of the true ROI cells some camera pose can see."""
+        return self.roi[self.roi_is_observable]
+
+    @property
+    def occupied_observable(self) -> torch.Tensor:
+        """Flat indices of the true occupied cells some camera pose can see."""
+        return self.occupied[self.occupied_is_observable]
 
     @property
     def scene(self) -> Scene:
@@ -144,7 +155,6 @@ class SceneSampler:
     def _compute_targets(self, scene: Scene) -> tuple[torch.Tensor, ...]:
         labels = scene.ground_truth.labels.reshape(-1)
         observable = observable_cells(scene, self.observability, use_cache=False).reshape(-1)
-        roi, occupied = labels == Label.ROI, labels == Label.OCCUPIED
-        return tuple(
-            torch.nonzero(mask).squeeze(-1) for mask in (roi, occupied, roi & observable, occupied & observable)
-        )
+        roi = torch.nonzero(labels == Label.ROI).squeeze(-1)
+        occupied = torch.nonzero(labels == Label.OCCUPIED).squeeze(-1)
+        return roi, occupied, observable[roi], observable[occupied]
