@@ -20,6 +20,7 @@ delay_value: true
 loss_function: smooth_l1     # Huber
 target_update: soft
 tau: 0.01
+target_every: 20             # soft update every 20 gradient steps (the reference)
 hard_every: 1000
 updates_per_frame: 1.0       # gradient steps per environment-step
 grad_clip: 10.0

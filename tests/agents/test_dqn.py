@@ -71,6 +71,22 @@ def test_update_changes_the_priorities_by_abs_td_error():
     assert any(tree[i] != 1.0 for i in sampled)
 
 
+def test_soft_target_update_moves_the_target_every_target_every_updates():
+    agent = _agent(tau=0.5, target_every=3, lr=0.1)
+    for t in [_transition(0, 0, 4.0, 1, True), _transition(1, 1, 2.0, 2, True)]:
+        agent.buffer.add(t)
+    target = agent.loss.target_value_network_params["module", "0", "module", "table"]
+    online = agent.loss.value_network_params["module", "0", "module", "table"]
+    before = target.detach().clone()
+    agent.update()
+    agent.update()
+    assert torch.equal(target, before)  # two updates: the target has not moved
+    agent.update()
+    # the third update: target <- (1 - tau) * target + tau * online
+    assert torch.allclose(target, 0.5 * before + 0.5 * online.detach())
+    assert agent.updates == 3 and _agent().state_dict()["updates"] == 0
+
+
 def test_schedules_and_state_round_trip():
     agent = _agent(eps_frames=10, beta_frames=10, lr_milestones=(1,))
     agent.anneal(5, new_episodes=0)

@@ -60,8 +60,10 @@ class DQNConfig:
         eps_start, eps_end, eps_frames: epsilon-greedy, linearly over ``eps_frames``.
         double_dqn, delay_value: DQNLoss's double-Q and target-network switches.
         loss_function: ``"smooth_l1"`` (Huber) or ``"l2"``.
-        target_update: ``"soft"`` (``tau`` per update) or ``"hard"`` (every ``hard_every`` updates).
-        tau, hard_every: see ``target_update``.
+        target_update: ``"soft"`` (``tau`` every ``target_every`` updates) or ``"hard"``
+            (a copy every ``hard_every`` updates).
+        tau, target_every, hard_every: see ``target_update``. The reference moves the
+            target by tau 0.01 every 20 updates, a time constant of 2,000 updates.
         updates_per_frame: gradient steps per collected environment-step.
         grad_clip: max gradient norm (``None``: no clipping).
         n_steps: n-step returns (TorchRL's ``MultiStepTransform``); 1 is plain TD(0).
@@ -88,6 +90,7 @@ class DQNConfig:
     loss_function: str = "smooth_l1"
     target_update: str = "soft"
     tau: float = 0.01
+    target_every: int = 20
     hard_every: int = 1000
     updates_per_frame: float = 1.0
     grad_clip: float | None = 10.0
@@ -103,6 +106,8 @@ class DQNConfig:
             "alpha": self.alpha >= 0,
             "eps_start": 0 <= self.eps_end <= self.eps_start <= 1,
             "tau": 0 < self.tau <= 1,
+            "target_every": self.target_every >= 1,
+            "hard_every": self.hard_every >= 1,
             "updates_per_frame": self.updates_per_frame > 0,
             "n_steps": self.n_steps >= 1,
             "target_update": self.target_update in ("soft", "hard"),
@@ -158,7 +163,10 @@ class DQNAgent:
             self.target_updater = SoftUpdate(self.loss, tau=config.tau)
         else:
             self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.hard_every)
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr, eps=config.adam_eps)
+        # The fused kernel is several times faster than the per-parameter loop on CPU
+        # (1.2 ms against 5-9 ms for the paper's 1.2 M parameters, benchmarks/train_step.py).
+        fused = self.device.type in ("cpu", "cuda")
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr, eps=config.adam_eps, fused=fused)
         self.scheduler = torch.optim.lr_scheduler.MultiStepLR(
             self.optimizer, milestones=list(config.lr_milestones), gamma=config.lr_gamma
         )
@@ -171,6 +179,7 @@ class DQNAgent:
             self.buffer = TensorDictReplayBuffer(storage=storage, batch_size=config.batch_size)
         # n-step returns: TorchRL's transform, fed one collector batch (B, T) at a time.
         self.multistep = MultiStepTransform(config.n_steps, config.gamma) if config.n_steps > 1 else None
+        self.updates = 0  # gradient steps, for the soft target cadence
         self.episodes = 0  # finished episodes, for the learning-rate milestones
         self.frames = 0  # collected environment-steps, for beta
 
@@ -239,7 +248,11 @@ class DQNAgent:
         if self.config.grad_clip is not None:
             torch.nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
         self.optimizer.step()
-        self.target_updater.step()
+        self.updates += 1
+        # HardUpdate counts its own interval; SoftUpdate moves on every call, so it is
+        # called every target_every updates (the reference's cadence).
+        if self.config.target_update == "hard" or self.updates % self.config.target_every == 0:
+            self.target_updater.step()
         td_error = sample.get("td_error").detach().sqrt()  # DQNLoss writes the square
         if self.config.prioritized:
             sample.set("td_error", td_error)
@@ -257,6 +270,7 @@ class DQNAgent:
             "scheduler": self.scheduler.state_dict(),
             "frames": self.frames,
             "episodes": self.episodes,
+            "updates": self.updates,
             "beta": self.beta,
         }
 
@@ -267,6 +281,7 @@ class DQNAgent:
         self.scheduler.load_state_dict(state["scheduler"])
         self.frames = int(state["frames"])
         self.episodes = int(state["episodes"])
+        self.updates = int(state.get("updates", 0))
         if self.config.prioritized:
             self.buffer.sampler.beta = float(state["beta"])
 

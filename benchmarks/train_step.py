@@ -1,0 +1,114 @@
+"""Cost of one learner update (``DQNAgent.update``) with the paper's network, by stage.
+
+Prints one JSON object per device (CPU; CUDA too when a GPU is present) with the keys
+``device``, ``threads``, ``batch``, ``params``, ``update_ms`` (one whole gradient step, as
+the trainer calls it) and ``stages_ms``: ``sample`` (prioritized replay draw),
+``loss_backward`` (DQNLoss forward, double-Q target, backward), ``optimizer`` (Adam, fused
+where the device supports it, against ``optimizer_loop``, PyTorch's default per-parameter
+loop), ``soft_target`` (one SoftUpdate; the agent calls it every ``target_every`` updates)
+and ``priorities``. The buffer holds random transitions of the real shapes: the cost of an
+update does not depend on what the observations hold.
+
+    python benchmarks/train_step.py [--updates 50] [--threads 2] [--batch 32]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import torch
+from tensordict import TensorDict
+from torchrl.data import Categorical
+
+from vpp.agents import DQNAgent, DQNConfig
+from vpp.models import build_qnet
+
+_NETWORK = {  # conf/network/ot.yaml
+    "o": {
+        "conv_channels": [36, 48],
+        "kernel_size": 4,
+        "stride": 2,
+        "padding": 1,
+        "fc": [512, 256, 64],
+        "circular_azimuth": True,
+    },
+    "t": {"fc": [64, 128], "lstm_hidden": 96, "out": 64},
+}
+_SHAPES = {"observation_map": (20, 18, 36), "pose_history": (5, 6)}
+
+
+def _ms(fn, repeats: int) -> float:
+    fn()  # warm-up
+    start = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    return (time.perf_counter() - start) / repeats * 1e3
+
+
+def _random_transitions(n: int, device: torch.device) -> TensorDict:
+    obs = {k: torch.rand(n, *shape, device=device) for k, shape in _SHAPES.items()}
+    nxt = {k: torch.rand(n, *shape, device=device) for k, shape in _SHAPES.items()}
+    flags = {k: torch.zeros(n, 1, dtype=torch.bool, device=device) for k in ("done", "terminated", "truncated")}
+    return TensorDict(
+        {**obs, "action": torch.randint(10, (n,), device=device), "next": {**nxt, "reward": torch.rand(n, 1), **flags}},
+        batch_size=[n],
+        device=device,
+    )
+
+
+def measure(device: torch.device, updates: int, batch: int) -> dict:
+    net = build_qnet(_NETWORK, _SHAPES, 10, head=[64])
+    agent = DQNAgent(net, net.in_keys, Categorical(10, shape=(4,)), DQNConfig(batch_size=batch), device=device)
+    agent.buffer.extend(_random_transitions(4 * batch + 64, device))
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+
+    def timed(fn):
+        def run():
+            fn()
+            sync()
+
+        return _ms(run, updates)
+
+    sample = agent.buffer.sample()
+
+    def loss_backward():
+        agent.optimizer.zero_grad(set_to_none=True)
+        agent.loss(sample)["loss"].backward()
+
+    loss_backward()
+    loop = torch.optim.Adam(agent.loss.parameters(), lr=1e-4, foreach=False)
+    with_errors = sample.clone().set("td_error", torch.rand(batch, 1, device=device))
+    return {
+        "device": device.type,
+        "threads": torch.get_num_threads(),
+        "batch": batch,
+        "params": sum(p.numel() for p in net.parameters()),
+        "update_ms": round(timed(agent.update), 2),
+        "stages_ms": {
+            "sample": round(timed(agent.buffer.sample), 2),
+            "loss_backward": round(timed(loss_backward), 2),
+            "optimizer": round(timed(agent.optimizer.step), 2),
+            "optimizer_loop": round(timed(loop.step), 2),
+            "soft_target": round(timed(agent.target_updater.step), 2),
+            "priorities": round(timed(lambda: agent.buffer.update_tensordict_priority(with_errors)), 2),
+        },
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--updates", type=int, default=50)
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    parser.add_argument("--batch", type=int, default=32)
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    devices = [torch.device("cpu")] + ([torch.device("cuda")] if torch.cuda.is_available() else [])
+    for device in devices:
+        print(json.dumps(measure(device, args.updates, args.batch)))
+
+
+if __name__ == "__main__":
+    main()
