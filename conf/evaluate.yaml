@@ -6,7 +6,7 @@ defaults:
   - reward: paper
   - _self_
 
-policy: random          # random, perimeter, greedy_gain, learned; or a list: [random, perimeter]
+policy: random          # random, perimeter, greedy_gain, rvp, learned; or a list: [random, rvp]
 episodes: 30            # one per environment, run in parallel
 steps: 400
 seed: 0
@@ -17,6 +17,15 @@ baselines:              # options of the learning-free policies
   greedy_gain:
     rays: 16            # rays across (x 3/4 down) of the lookahead view
     roi_weight: 4.0     # weight of unknown cells next to known ROI
+  rvp:                  # the ROI-aware sampling planner (vpp.agents.RoiSamplingPlanner)
+    roi_candidates: 24  # views sampled per plan at ROI frontiers ...
+    frontier_candidates: 16  # ... at general frontiers (found solid cells next to unknown)
+    random_candidates: 8     # ... anywhere in the workspace
+    view_distance: [0.3, 0.9]   # metres from a view to its target
+    elevation_deg: [-20.0, 50.0]
+    cost_weight: 0.02   # utility lost per step of the walk (gains scaled to 1 per plan)
+    rays: 16
+    roi_weight: 4.0
 
 hydra:
   run:

@@ -1,5 +1,18 @@
-"""Learning agents: Double DQN with prioritized replay on TorchRL, and its training loop."""
+"""Learning agents and baselines: Double DQN with prioritized replay on TorchRL, its
+training loop, and the learning-free policies (random, perimeter, greedy gain, rvp)."""
 
+from vpp.agents.baselines import BASELINES, GreedyGainPolicy, PerimeterPolicy, RandomPolicy, make_policy
 from vpp.agents.dqn import DQNAgent, DQNConfig, with_epsilon
+from vpp.agents.sampling_planner import RoiSamplingPlanner
 
-__all__ = ["DQNAgent", "DQNConfig", "with_epsilon"]
+__all__ = [
+    "BASELINES",
+    "DQNAgent",
+    "DQNConfig",
+    "GreedyGainPolicy",
+    "PerimeterPolicy",
+    "RandomPolicy",
+    "RoiSamplingPlanner",
+    "make_policy",
+    "with_epsilon",
+]

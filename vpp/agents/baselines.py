@@ -2,7 +2,7 @@
 
 Every policy is made for one (transformed) P3D env by :func:`make_policy` and reads what
 it needs from it: ``random`` nothing, ``perimeter`` the camera poses and the workspace,
-``greedy_gain`` the belief (never the ground truth). Each keeps its own seeded random
+``greedy_gain`` and ``rvp`` the belief (never the ground truth). Each keeps its own seeded random
 stream, so an evaluation is reproducible from its seed.
 
 >>> import vpp
@@ -16,56 +16,26 @@ torch.Size([2])
 from __future__ import annotations
 
 import math
-from typing import ClassVar
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
 
-from vpp.envs.p3d import P3DEnv
-from vpp.sensor.camera import PinholeCamera, rotation_from_ypr, world_rays
-from vpp.world.labels import Label
+from vpp.agents.policy import EnvPolicy
+from vpp.agents.sampling_planner import RoiSamplingPlanner
+from vpp.agents.view_gain import ViewGain
 
-__all__ = ["BASELINES", "GreedyGainPolicy", "PerimeterPolicy", "RandomPolicy", "make_policy"]
-
-
-def _base(env: EnvBase) -> P3DEnv:
-    base = getattr(env, "base_env", env)
-    if not isinstance(base, P3DEnv):
-        raise ValueError(f"baseline policies need a P3D env, got {type(base).__name__}")
-    return base
+__all__ = ["BASELINES", "GreedyGainPolicy", "PerimeterPolicy", "RandomPolicy", "RoiSamplingPlanner", "make_policy"]
 
 
-class _Policy(TensorDictModuleBase):
-    """Common part: the env it acts in, the action count, a seeded generator."""
-
-    in_keys: ClassVar[list] = []
-    out_keys: ClassVar[list] = ["action"]
-
-    def __init__(self, env: EnvBase, seed: int = 0) -> None:
-        super().__init__()
-        self.env = _base(env)
-        self.num_actions = len(self.env.actions)
-        self.generator = torch.Generator().manual_seed(int(seed))
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = self.act(tensordict).to(self.env.device)
-        tensordict.set("action", action.reshape(tensordict.batch_size))
-        return tensordict
-
-    def act(self, tensordict: TensorDictBase) -> torch.Tensor:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-
-class RandomPolicy(_Policy):
+class RandomPolicy(EnvPolicy):
     """Uniform over the actions."""
 
     def act(self, tensordict: TensorDictBase) -> torch.Tensor:
         return torch.randint(self.num_actions, (self.env.batch_size[0],), generator=self.generator)
 
 
-class PerimeterPolicy(_Policy):
+class PerimeterPolicy(EnvPolicy):
     """Walks the workspace perimeter facing inward (the reference's baseline).
 
     Per environment: turn so the nearest wall is behind, back up to it, then shift to
@@ -92,10 +62,7 @@ class PerimeterPolicy(_Policy):
         }
 
     def _reset_rows(self, tensordict: TensorDictBase) -> None:
-        first = tensordict.get("is_init", None)
-        if first is None:
-            return
-        for b in torch.nonzero(first.reshape(-1)).reshape(-1).tolist():
+        for b in self.started(tensordict):
             self.phase[b], self.queue[b], self.shifted[b] = "align", [], False
 
     def _inward_yaw(self, b: int) -> float:
@@ -153,75 +120,30 @@ class PerimeterPolicy(_Policy):
         return self.ids["right"]
 
 
-class GreedyGainPolicy(_Policy):
+class GreedyGainPolicy(EnvPolicy):
     """One-step lookahead: the action whose next view sees the most unknown cells.
 
-    For each action the camera's rays (subsampled to ``rays`` x ``rays * 3 / 4``) are
-    sampled every cell from the candidate pose through the current *belief*; a ray counts
-    the unknown cells before the first known solid cell, and unknown cells next to known
-    ROI count ``roi_weight`` times more. Refused moves score nothing.
+    Each action's next pose is scored by :class:`~vpp.agents.view_gain.ViewGain` (rays
+    subsampled to ``rays`` x ``rays * 3 / 4``, cast through the current *belief*, unknown
+    cells next to known ROI counting ``roi_weight`` times); refused moves score -1.
     """
 
     def __init__(self, env: EnvBase, seed: int = 0, rays: int = 16, roi_weight: float = 4.0) -> None:
         super().__init__(env, seed)
-        cam = self.env.camera.camera
-        self.camera = PinholeCamera(
-            h_fov_deg=cam.h_fov_deg,
-            v_fov_deg=cam.v_fov_deg,
-            width=rays,
-            height=max(1, rays * 3 // 4),
-            max_range=cam.max_range,
-        )
-        self.roi_weight = float(roi_weight)
-        geo = self.env.geometry
-        self.samples = torch.arange(0.5, cam.max_range / geo.resolution, 1.0, dtype=torch.float64) * geo.resolution
+        self.view_gain = ViewGain(self.env, rays=rays, roi_weight=roi_weight)
 
     def gains(self) -> torch.Tensor:
         """``(B, A)`` expected gain of every action from the current poses."""
-        env, geo = self.env, self.env.geometry
+        env = self.env
         B, A = env.batch_size[0], self.num_actions
         pose = env.pose.repeat_interleave(A, 0)
         action = torch.arange(A, device=env.device).repeat(B)
         candidate = env.actions.apply(pose, action)
         env_of = torch.arange(B, device=env.device).repeat_interleave(A)
         blocked = env.actions.is_move(action) & ~env.move_allowed(candidate[:, :3], env_of)
-        dirs = world_rays(self.camera, rotation_from_ypr(candidate[:, 3:6]))  # (B A, R, 3)
-        points = candidate[:, None, None, :3] + dirs[:, :, None] * self.samples.to(env.device)[None, None, :, None]
-        cells = geo.world_to_cell(points)
-        inside = geo.contains_cell(cells)
-        flat = torch.where(inside, geo.flat_index(cells.clamp(min=0)), torch.full_like(inside, -1, dtype=torch.long))
-        labels = self._labels(flat)
-        solid = labels >= Label.OCCUPIED
-        before = torch.cumsum(solid.long(), dim=-1) == 0  # up to the first known solid
-        unknown = (labels == Label.UNKNOWN) & inside & before
-        near_roi = self._next_to_roi(cells, unknown)
-        score = (unknown.float() + (self.roi_weight - 1.0) * near_roi.float()).sum(dim=(-1, -2))
+        score = self.view_gain(candidate, env_of)
         score = torch.where(blocked, torch.full_like(score, -1.0), score)
         return score.reshape(B, A)
-
-    def _labels(self, flat: torch.Tensor) -> torch.Tensor:
-        """Belief labels at ``flat`` ``(B A, ...)`` (rows grouped by env); -1 reads unknown."""
-        shape = flat.shape
-        return self.env.belief.labels_at(flat.reshape(self.env.batch_size[0], -1)).reshape(shape)
-
-    def _next_to_roi(self, cells: torch.Tensor, unknown: torch.Tensor) -> torch.Tensor:
-        """Which of the counted unknown samples have a face neighbour believed ROI."""
-        geo = self.env.geometry
-        B = self.env.batch_size[0]
-        per_env = unknown.reshape(B, -1)
-        env, index = torch.nonzero(per_env, as_tuple=True)  # only the counted samples
-        picked = cells.reshape(B, -1, 3)[env, index]
-        near = torch.zeros(env.numel(), dtype=torch.bool, device=unknown.device)
-        for axis in range(3):
-            for step in (-1, 1):
-                shifted = picked.clone()
-                shifted[:, axis] += step
-                ok = geo.contains_cell(shifted)
-                flat = torch.where(ok, geo.flat_index(shifted.clamp(min=0)), -1)
-                near |= self.env.belief.labels_of(env, flat) == Label.ROI
-        out = torch.zeros_like(per_env)
-        out[env, index] = near
-        return out.reshape(unknown.shape)
 
     def act(self, tensordict: TensorDictBase) -> torch.Tensor:
         gains = self.gains()
@@ -229,11 +151,16 @@ class GreedyGainPolicy(_Policy):
         return (gains + noise).argmax(dim=-1).cpu()
 
 
-BASELINES = {"random": RandomPolicy, "perimeter": PerimeterPolicy, "greedy_gain": GreedyGainPolicy}
+BASELINES = {
+    "random": RandomPolicy,
+    "perimeter": PerimeterPolicy,
+    "greedy_gain": GreedyGainPolicy,
+    "rvp": RoiSamplingPlanner,
+}
 
 
-def make_policy(name: str, env: EnvBase, seed: int = 0, **kwargs) -> _Policy:
-    """A baseline policy by name (``random``, ``perimeter``, ``greedy_gain``) for ``env``."""
+def make_policy(name: str, env: EnvBase, seed: int = 0, **kwargs) -> EnvPolicy:
+    """A baseline policy by name (``random``, ``perimeter``, ``greedy_gain``, ``rvp``) for ``env``."""
     if name not in BASELINES:
         raise ValueError(f"unknown policy {name!r}: known baselines are {sorted(BASELINES)} (and 'learned')")
     return BASELINES[name](env, seed=seed, **kwargs)

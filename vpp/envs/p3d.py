@@ -319,6 +319,25 @@ class P3DEnv(EnvBase):
             "collision": torch.zeros(B, 1, dtype=torch.bool, device=dev),
         }
 
+    def found_cells(self, name: str) -> torch.Tensor:
+        """Flat indices ``(B, K)`` of the cells the belief holds ROI (``name="roi"``) or
+        occupied (``"occupied"``: solid, not ROI), -1 elsewhere.
+
+        This is what a pass over the whole belief would find, read faster: a cell is
+        found only once observed, and an observed solid cell is one of the scene's
+        target cells, so gathering the belief at the targets (as the coverage does)
+        finds them all without reading the grid's millions of free and unknown cells.
+        Planners use it; it tells them nothing the belief does not. (In
+        ``probabilistic`` mode, cells wrongly believed solid outside the targets are not
+        listed.)
+        """
+        if name not in ("roi", "occupied"):
+            raise ValueError(f"found_cells: name must be 'roi' or 'occupied', got {name!r}")
+        cells = self._targets[name]
+        labels = self.belief.labels_at(cells)
+        found = (labels == Label.ROI) if name == "roi" else (labels >= Label.OCCUPIED)
+        return torch.where(found & (cells >= 0), cells, torch.full_like(cells, -1))
+
     def _coverage_counts(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """Per coverage key: (found, total) ``(B,)`` of the ROI or occupied targets.
 
