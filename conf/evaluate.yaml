@@ -12,7 +12,8 @@ steps: 400
 seed: 0
 device: cpu
 checkpoint: null        # policy=learned: a vpp-train checkpoints/last.pt (its run's .hydra/ beside it)
-epsilon: 0.0            # policy=learned: 0 greedy; the paper evaluated with 0.15
+epsilon: 0.0            # policy=learned: 0 greedy; the paper evaluated with 0.15; a list gives each
+plants: null            # a list, e.g. [2,4,6,8]: the generalisation study (one evaluation per count)
 baselines:              # options of the learning-free policies
   greedy_gain:
     rays: 16            # rays across (x 3/4 down) of the lookahead view

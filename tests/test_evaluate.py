@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import torch
 from hydra import compose, initialize_config_module
 
@@ -57,5 +58,20 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     (run_dir / ".hydra" / "config.yaml").write_text(__import__("omegaconf").OmegaConf.to_yaml(train_cfg))
     train(train_cfg, run_dir)
     ckpt = run_dir / "checkpoints" / "last.pt"
-    summary = run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=0.15"), tmp_path / "eval")
-    assert list(summary["policies"]) == ["learned (eps 0.15)"]
+    summary = run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=[0,0.15]"), tmp_path / "eval")
+    assert list(summary["policies"]) == ["learned", "learned (eps 0.15)"]
+    # the generalisation study: the same policy on scenes of 1 and 2 plants, one table
+    study = run(_cfg("policy=[learned,random]", f"checkpoint={ckpt}", "plants=[1,2]"), tmp_path / "study")
+    assert set(study["generalisation"]) == {"learned", "random"}
+    assert set(study["generalisation"]["learned"]) == {"1", "2"}
+    for n in (1, 2):
+        per_count = json.loads((tmp_path / "study" / f"plants_{n}" / "summary.json").read_text())
+        assert per_count["meta"]["plants"] == n
+        figures = study["generalisation"]["random"][str(n)]
+        assert figures["roi_coverage"] == per_count["policies"]["random"]["roi_coverage"]
+    table = (tmp_path / "study" / "generalisation.md").read_text()
+    with pytest.raises(ValueError, match="plants"):
+        run(_cfg("policy=random", "plants=[0]"), tmp_path / "bad")
+    with pytest.raises(ValueError, match="epsilon"):
+        run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=[0,1.5]"), tmp_path / "bad")
+    assert "| policy | 1 plant | 2 plants |" in table and "| learned |" in table

@@ -3,7 +3,9 @@
     vpp-eval policy=random episodes=30 steps=400 seed=0
     vpp-eval policy=[random,perimeter,greedy_gain]            # one comparison, one plot
     vpp-eval policy=learned checkpoint=outputs/train/<run>/checkpoints/last.pt epsilon=0.15
+    vpp-eval policy=learned checkpoint=... "epsilon=[0,0.15]"  # greedy and the paper's 0.15
     vpp-eval -m policy=random,perimeter                       # one run directory per policy
+    vpp-eval policy=[learned,random] checkpoint=... "plants=[2,4,6,8]"  # the generalisation study
 
 Scenes and start poses come from ``seed`` alone, so every policy plays exactly the same
 episodes. The run directory gets ``steps.csv`` (every step of every episode),
@@ -12,10 +14,15 @@ with their 95 % half-widths ``*_ci``, ``roi_auc``, collisions, path length, deci
 time), ``results.md`` (the table), ``coverage.png`` (coverage vs step with bands, the
 paper's Fig. 6), ``trajectory.png`` (the first policy's first episode, Fig. 7a) and
 ``observation_map.png`` (its last observation map, Fig. 4).
+
+With ``plants`` a list (the paper's Table I: the same policy on 2, 4, 6 and 8 plants), each
+plant count is evaluated in ``plants_<n>/`` as above, and ``generalisation.md`` and
+``generalisation.json`` gather the final ROI and occupied coverage per policy and count.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import hydra
@@ -55,8 +62,28 @@ def learned_policy(checkpoint: str | Path, env, epsilon: float = 0.0, device: st
     return agent.actor if epsilon <= 0 else with_epsilon(agent, epsilon)
 
 
+def _as_list(value) -> list:
+    return list(value) if isinstance(value, ListConfig | list | tuple) else [value]
+
+
+def _epsilons(cfg: DictConfig) -> list[float]:
+    values = [float(e) for e in _as_list(cfg.epsilon)]
+    if not values or any(not 0 <= e <= 1 for e in values):
+        raise ValueError(f"epsilon: each value must lie in [0, 1], got {cfg.epsilon}")
+    return values
+
+
+def _plant_counts(cfg: DictConfig) -> list[int] | None:
+    if cfg.get("plants") is None:
+        return None
+    counts = [int(n) for n in _as_list(cfg.plants)]
+    if not counts or any(n < 1 for n in counts):
+        raise ValueError(f"plants: each count must be >= 1, got {cfg.plants}")
+    return counts
+
+
 def _policies(cfg: DictConfig) -> list[str]:
-    names = list(cfg.policy) if isinstance(cfg.policy, ListConfig | list | tuple) else [str(cfg.policy)]
+    names = [str(n) for n in _as_list(cfg.policy)]
     known = [*BASELINES, "learned"]
     for name in names:
         if name not in known:
@@ -68,24 +95,43 @@ def _policies(cfg: DictConfig) -> list[str]:
     return names
 
 
+def _instances(cfg: DictConfig, name: str):
+    """``(label, env, policy)`` for one policy name: one per epsilon for ``learned``; each
+    on a fresh env from the seed (so on the same episodes)."""
+    if name == "learned":
+        for eps in _epsilons(cfg):
+            env = _env(cfg)
+            label = "learned" if eps <= 0 else f"learned (eps {eps:g})"
+            yield label, env, learned_policy(cfg.checkpoint, env, eps, cfg.device)
+        return
+    env = _env(cfg)
+    chosen = cfg.baselines.get(name)
+    options = OmegaConf.to_container(chosen, resolve=True) if chosen is not None else {}
+    yield name, env, make_policy(name, env, seed=int(cfg.seed), **options)
+
+
 def run(cfg: DictConfig, out_dir: Path) -> dict:
-    """Evaluate every policy of ``cfg.policy`` on the same episodes; write the results."""
+    """Evaluate every policy of ``cfg.policy`` on the same episodes; write the results.
+
+    With ``cfg.plants`` a list, :func:`generalisation` runs instead.
+    """
+    if _plant_counts(cfg) is not None:
+        return generalisation(cfg, out_dir)
     names = _policies(cfg)
+    _epsilons(cfg)
     results, first_env = {}, None
     for name in tqdm(names, desc="policies", disable=len(names) == 1):
-        env = _env(cfg)
-        if name == "learned":
-            label = "learned" if cfg.epsilon <= 0 else f"learned (eps {cfg.epsilon})"
-            policy = learned_policy(cfg.checkpoint, env, float(cfg.epsilon), cfg.device)
-        else:
-            label = name
-            chosen = cfg.baselines.get(name)
-            options = OmegaConf.to_container(chosen, resolve=True) if chosen is not None else {}
-            policy = make_policy(name, env, seed=int(cfg.seed), **options)
-        results[label] = run_episodes(env, policy, int(cfg.steps))
-        if first_env is None:
-            first_env = env
-    meta = {"episodes": int(cfg.episodes), "steps": int(cfg.steps), "seed": int(cfg.seed), "policies": names}
+        for label, env, policy in _instances(cfg, name):
+            results[label] = run_episodes(env, policy, int(cfg.steps))
+            if first_env is None:
+                first_env = env
+    meta = {
+        "episodes": int(cfg.episodes),
+        "steps": int(cfg.steps),
+        "seed": int(cfg.seed),
+        "plants": int(cfg.scene.num_plants),
+        "policies": names,
+    }
     summary = write_results(out_dir, results, meta)
     curves = {name: {k: r[k] for k in ("roi_observable", "occupied_observable")} for name, r in results.items()}
     plot_coverage_curves(curves, out_dir / "coverage.png", title=f"{cfg.episodes} episodes of {cfg.steps} steps")
@@ -101,6 +147,48 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     print((out_dir / "results.md").read_text())
     print(f"results in {out_dir}")
     return summary
+
+
+def generalisation(cfg: DictConfig, out_dir: Path) -> dict:
+    """The same policies on scenes of each plant count of ``cfg.plants`` (the paper's Table I).
+
+    Each count is a full evaluation in ``out_dir/plants_<n>/``; the gathered table goes to
+    ``generalisation.md`` and ``generalisation.json`` (policy, then count, then the
+    final coverage of observable cells with its 95 % half-width). Returns that summary,
+    with the first count's per-policy figures under ``policies`` (what ``main`` reports).
+    """
+    counts = _plant_counts(cfg)
+    assert counts is not None
+    _policies(cfg)
+    table: dict[str, dict[str, dict[str, float]]] = {}
+    first = None
+    for n in counts:
+        sub = cfg.copy()
+        OmegaConf.update(sub, "plants", None)
+        OmegaConf.update(sub, "scene.num_plants", n)
+        summary = run(sub, out_dir / f"plants_{n}")
+        first = first or summary
+        for label, figures in summary["policies"].items():
+            keys = ("roi_coverage", "roi_coverage_ci", "occupied_coverage", "occupied_coverage_ci", "roi_auc")
+            table.setdefault(label, {})[str(n)] = {k: figures[k] for k in keys}
+    meta = {"episodes": int(cfg.episodes), "steps": int(cfg.steps), "seed": int(cfg.seed), "plants": counts}
+    out = {"meta": meta, "generalisation": table, "policies": first["policies"]}
+    (out_dir / "generalisation.json").write_text(json.dumps(out, indent=2))
+    header = "| policy | " + " | ".join(f"{n} plant{'s' * (n != 1)}" for n in counts) + " |"
+    lines = [header, "|---|" + "---|" * len(counts)]
+    for label, per_count in table.items():
+        cells = [
+            f"{per_count[str(n)]['roi_coverage']:.3f} ± {per_count[str(n)]['roi_coverage_ci']:.3f}" for n in counts
+        ]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        f"ROI coverage of observable cells after {cfg.steps} steps, mean ± 95 % CI over {cfg.episodes} "
+        f"episodes per plant count (seed {cfg.seed}).",
+    ]
+    (out_dir / "generalisation.md").write_text("\n".join(lines) + "\n")
+    print((out_dir / "generalisation.md").read_text())
+    return out
 
 
 @hydra.main(version_base="1.3", config_path="pkg://vpp.conf", config_name="evaluate")

@@ -55,17 +55,39 @@ class ViewGain:
         self.chunk = int(chunk)
         reach = cam.max_range if max_range is None else min(float(max_range), cam.max_range)
         res = env.geometry.resolution
-        self.samples = torch.arange(0.5, reach / res, 1.0, dtype=torch.float64) * res
+        self.samples = torch.arange(0.5, reach / res, 1.0, dtype=torch.float64).mul(res).float()
 
     def __call__(self, poses: torch.Tensor, env_of: torch.Tensor) -> torch.Tensor:
         """Gains ``(K,)`` of poses ``(K, 6)``, each judged in the belief of env ``env_of[k]``."""
         step = self.chunk
-        out = [self._score(poses[i : i + step], env_of[i : i + step]) for i in range(0, len(poses), step)]
+        near_roi = self._cells_next_to_roi()
+        out = [self._score(poses[i : i + step], env_of[i : i + step], near_roi) for i in range(0, len(poses), step)]
         return torch.cat(out) if out else torch.zeros(0, dtype=torch.float32, device=poses.device)
 
-    def _score(self, poses: torch.Tensor, env_of: torch.Tensor) -> torch.Tensor:
+    def _cells_next_to_roi(self) -> torch.Tensor:
+        """Sorted keys ``env * num_cells + flat`` of the cells with a face neighbour believed ROI.
+
+        Built once per call from the found ROI cells (a few thousand at most), so that
+        each ray sample needs one membership test instead of six neighbour reads.
+        """
+        geo = self.env.geometry
+        roi = self.env.found_cells("roi")
+        env, column = torch.nonzero(roi >= 0, as_tuple=True)
+        cells = geo.unflat_index(roi[env, column])
+        keys = []
+        for axis in range(3):
+            for step in (-1, 1):
+                shifted = cells.clone()
+                shifted[:, axis] += step
+                inside = geo.contains_cell(shifted)
+                keys.append(env[inside] * geo.num_cells + geo.flat_index(shifted[inside]))
+        return torch.unique(torch.cat(keys))
+
+    def _score(self, poses: torch.Tensor, env_of: torch.Tensor, near_roi_keys: torch.Tensor) -> torch.Tensor:
         geo, belief = self.env.geometry, self.env.belief
         dirs = world_rays(self.camera, rotation_from_ypr(poses[:, 3:6]))  # (K, R, 3)
+        # float32 samples: half the memory traffic of float64; a cell boundary is all it can move
+        poses, dirs = poses.float(), dirs.float()
         points = poses[:, None, None, :3] + dirs[:, :, None] * self.samples.to(poses.device)[None, None, :, None]
         cells = geo.world_to_cell(points)
         inside = geo.contains_cell(cells)
@@ -75,14 +97,13 @@ class ViewGain:
         solid = labels >= Label.OCCUPIED
         before = torch.cumsum(solid.long(), dim=-1) == 0  # up to the first known solid cell
         unknown = (labels == Label.UNKNOWN) & inside & before
-        near_roi = self._next_to_roi(cells, owner, unknown)
+        near_roi = torch.zeros_like(unknown)
+        if near_roi_keys.numel():
+            counted = owner[unknown] * geo.num_cells + flat[unknown]
+            keys = near_roi_keys.to(counted.device)  # sorted: a binary search per sample
+            at = torch.searchsorted(keys, counted).clamp(max=keys.numel() - 1)
+            near_roi[unknown] = keys[at] == counted
         return (unknown.float() + (self.roi_weight - 1.0) * near_roi.float()).sum(dim=(-1, -2))
-
-    def _next_to_roi(self, cells: torch.Tensor, owner: torch.Tensor, unknown: torch.Tensor) -> torch.Tensor:
-        """Which of the counted unknown samples have a face neighbour believed ROI."""
-        out = torch.zeros_like(unknown)
-        out[unknown] = has_face_neighbour(self.env.belief, owner[unknown], cells[unknown], Label.ROI)
-        return out
 
 
 def has_face_neighbour(belief: BeliefMap, env: torch.Tensor, cells: torch.Tensor, label: Label) -> torch.Tensor:
