@@ -74,4 +74,14 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
         run(_cfg("policy=random", "plants=[0]"), tmp_path / "bad")
     with pytest.raises(ValueError, match="epsilon"):
         run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=[0,1.5]"), tmp_path / "bad")
+    # the docs' Results page from these runs: the numbers and the commands that made them
+    from vpp.evaluation.report import results_page
+
+    page = results_page(tmp_path / "eval", study=tmp_path / "study", training=run_dir, out=tmp_path / "site" / "r.md")
+    text = page.read_text()
+    learned = summary["policies"]["learned (eps 0.15)"]
+    assert f"| learned (eps 0.15) | {learned['roi_coverage']:.3f} ± {learned['roi_coverage_ci']:.3f}" in text
+    assert "0.73 / 0.85" in text and "| paper (learned, eps 0.15) | 0.745 |" not in text  # counts 1, 2: no paper
+    assert "`vpp-eval`" in text and "frames (environment steps): 40" in text
+    assert (tmp_path / "site" / "images" / "results" / "coverage.png").stat().st_size > 5_000
     assert "| policy | 1 plant | 2 plants |" in table and "| learned |" in table

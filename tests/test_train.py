@@ -70,6 +70,8 @@ def test_killed_run_resumes_at_the_saved_frame_count_with_the_same_weights(tmp_p
     # resume with more budget: picks up at the saved frame count and trains on
     summary = run(_cfg(f"train.total_frames={frames + 40}", "resume=true"), run_dir)
     assert summary["resumed_from"] == frames and summary["frames"] == frames + 40
+    # the wall time adds up over the parts: the killed part's, then the resumed one's
+    assert summary["wall_s"] > saved["wall_s"] > 0
 
 
 def test_smoke_multirun_runs_each_job(tmp_path):

@@ -23,6 +23,7 @@ plant count is evaluated in ``plants_<n>/`` as above, and ``generalisation.md`` 
 from __future__ import annotations
 
 import json
+import shlex
 from pathlib import Path
 
 import hydra
@@ -110,13 +111,14 @@ def _instances(cfg: DictConfig, name: str):
     yield name, env, make_policy(name, env, seed=int(cfg.seed), **options)
 
 
-def run(cfg: DictConfig, out_dir: Path) -> dict:
+def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
     """Evaluate every policy of ``cfg.policy`` on the same episodes; write the results.
 
-    With ``cfg.plants`` a list, :func:`generalisation` runs instead.
+    With ``cfg.plants`` a list, :func:`generalisation` runs instead. ``command`` is
+    recorded in the summary's ``meta`` (the docs' Results page prints it).
     """
     if _plant_counts(cfg) is not None:
-        return generalisation(cfg, out_dir)
+        return generalisation(cfg, out_dir, command)
     names = _policies(cfg)
     _epsilons(cfg)
     results, first_env = {}, None
@@ -131,6 +133,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
         "seed": int(cfg.seed),
         "plants": int(cfg.scene.num_plants),
         "policies": names,
+        "command": command,
     }
     summary = write_results(out_dir, results, meta)
     curves = {name: {k: r[k] for k in ("roi_observable", "occupied_observable")} for name, r in results.items()}
@@ -149,7 +152,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     return summary
 
 
-def generalisation(cfg: DictConfig, out_dir: Path) -> dict:
+def generalisation(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
     """The same policies on scenes of each plant count of ``cfg.plants`` (the paper's Table I).
 
     Each count is a full evaluation in ``out_dir/plants_<n>/``; the gathered table goes to
@@ -166,12 +169,13 @@ def generalisation(cfg: DictConfig, out_dir: Path) -> dict:
         sub = cfg.copy()
         OmegaConf.update(sub, "plants", None)
         OmegaConf.update(sub, "scene.num_plants", n)
-        summary = run(sub, out_dir / f"plants_{n}")
+        summary = run(sub, out_dir / f"plants_{n}", command=f"{command} (plants={n})")
         first = first or summary
         for label, figures in summary["policies"].items():
             keys = ("roi_coverage", "roi_coverage_ci", "occupied_coverage", "occupied_coverage_ci", "roi_auc")
             table.setdefault(label, {})[str(n)] = {k: figures[k] for k in keys}
     meta = {"episodes": int(cfg.episodes), "steps": int(cfg.steps), "seed": int(cfg.seed), "plants": counts}
+    meta["command"] = command
     out = {"meta": meta, "generalisation": table, "policies": first["policies"]}
     (out_dir / "generalisation.json").write_text(json.dumps(out, indent=2))
     header = "| policy | " + " | ".join(f"{n} plant{'s' * (n != 1)}" for n in counts) + " |"
@@ -193,7 +197,9 @@ def generalisation(cfg: DictConfig, out_dir: Path) -> dict:
 
 @hydra.main(version_base="1.3", config_path="pkg://vpp.conf", config_name="evaluate")
 def main(cfg: DictConfig) -> float:
-    summary = run(cfg, Path(HydraConfig.get().runtime.output_dir))
+    hydra_cfg = HydraConfig.get()
+    command = " ".join(["vpp-eval", *(shlex.quote(o) for o in hydra_cfg.overrides.task)])
+    summary = run(cfg, Path(hydra_cfg.runtime.output_dir), command=command)
     return next(iter(summary["policies"].values()))["roi_coverage"]
 
 

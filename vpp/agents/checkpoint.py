@@ -15,16 +15,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["load_checkpoint", "save_checkpoint"]
+__all__ = ["checkpoint_info", "load_checkpoint", "save_checkpoint"]
 
 
-def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = False) -> Path:
-    """Write the agent's state, the frame count and the RNG states to ``path``."""
+def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = False, wall_s: float = 0.0) -> Path:
+    """Write the agent's state, the frame count, the training wall time so far (seconds,
+    over every resumed part) and the RNG states to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {
         "agent": agent.state_dict(),
         "frames": int(frames),
+        "wall_s": float(wall_s),
         "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()},
     }
     if save_buffer:
@@ -42,15 +44,30 @@ def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = Fa
     return path
 
 
-def load_checkpoint(path: str | Path, agent) -> int:
-    """Restore ``agent`` and the RNG states from ``path``; returns the saved frame count."""
-    path = Path(path)
+def _read(path: Path, device: torch.device | str = "cpu") -> dict:
     try:
-        state = torch.load(path, map_location=agent.device, weights_only=False)
+        state = torch.load(path, map_location=device, weights_only=False)
     except Exception as error:  # a truncated or foreign file
         raise ValueError(f"cannot read checkpoint {path}: {error}") from error
     if not isinstance(state, dict) or "agent" not in state or "frames" not in state:
         raise ValueError(f"{path} is not a vpp checkpoint (no 'agent' and 'frames' entries)")
+    return state
+
+
+def checkpoint_info(path: str | Path) -> dict:
+    """``frames``, ``episodes`` and ``wall_s`` (0 where not recorded) of a checkpoint."""
+    state = _read(Path(path))
+    return {
+        "frames": int(state["frames"]),
+        "episodes": int(state["agent"].get("episodes", 0)),
+        "wall_s": float(state.get("wall_s", 0.0)),
+    }
+
+
+def load_checkpoint(path: str | Path, agent) -> int:
+    """Restore ``agent`` and the RNG states from ``path``; returns the saved frame count."""
+    path = Path(path)
+    state = _read(path, agent.device)
     agent.load_state_dict(state["agent"])
     if "buffer" in state:
         agent.buffer.load_state_dict(state["buffer"])

@@ -23,7 +23,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
-from vpp.agents.checkpoint import load_checkpoint, save_checkpoint
+from vpp.agents.checkpoint import checkpoint_info, load_checkpoint, save_checkpoint
 from vpp.agents.dqn import DQNAgent
 
 __all__ = ["TrainConfig", "train", "transition_keys"]
@@ -82,13 +82,15 @@ def train(
     """
     out_dir = Path(out_dir)
     ckpt_path = out_dir / "checkpoints" / "last.pt"
-    frames = 0
+    frames, wall_before = 0, 0.0
     if resume and ckpt_path.exists():
         frames = load_checkpoint(ckpt_path, agent)
+        wall_before = checkpoint_info(ckpt_path)["wall_s"]
         env.set_seed(int(torch.randint(2**31 - 1, (1,))))  # new episodes, drawn from the restored RNG
     remaining = config.total_frames - frames
     summary = {"frames": frames, "resumed_from": frames if resume else 0}
     if remaining <= 0:
+        summary["wall_s"] = wall_before
         return summary
     B = int(env.batch_size[0]) if env.batch_size else 1
     keep = transition_keys(in_keys)
@@ -99,6 +101,10 @@ def train(
     next_ckpt = frames + config.checkpoint_every
     start, start_frames = time.perf_counter(), frames
     metrics: dict[str, float] = {}
+
+    def wall() -> float:  # training wall time over every part of a resumed run
+        return wall_before + time.perf_counter() - start
+
     try:
         for data in collector:
             agent.store(data, keep)
@@ -127,14 +133,15 @@ def train(
                 )
             if frames >= next_ckpt:
                 next_ckpt += config.checkpoint_every
-                save_checkpoint(ckpt_path, agent, frames, save_buffer=config.save_buffer)
+                save_checkpoint(ckpt_path, agent, frames, save_buffer=config.save_buffer, wall_s=wall())
             if on_batch is not None:
                 on_batch(frames)
     finally:
         bar.close()
         collector.shutdown()
-    save_checkpoint(ckpt_path, agent, frames, save_buffer=config.save_buffer)
-    summary.update(frames=frames, episodes=agent.episodes, **metrics)
+    save_checkpoint(ckpt_path, agent, frames, save_buffer=config.save_buffer, wall_s=wall())
+    fps = (frames - start_frames) / max(1e-9, time.perf_counter() - start)
+    summary.update(frames=frames, episodes=agent.episodes, wall_s=wall(), fps=fps, **metrics)
     if recent_cov:
         summary["recent_roi_coverage"] = sum(recent_cov) / len(recent_cov)
     return summary

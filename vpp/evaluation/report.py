@@ -1,0 +1,183 @@
+"""The docs' "Results" page, generated from ``vpp-eval`` run directories.
+
+Every number on the page comes from a run's ``summary.json`` (or a generalisation study's
+``generalisation.json``), printed beside the command that produced it (``vpp-eval``
+records it in ``meta.command``) and beside the paper's figures; the run's coverage plot
+is copied next to the page. Regenerate after a new evaluation:
+
+    python -m vpp.evaluation.report outputs/eval/<run> [--study outputs/eval/<study run>] \\
+        [--training outputs/train/<run>] --out docs/results.md
+
+>>> import json, tempfile, pathlib
+>>> run = pathlib.Path(tempfile.mkdtemp())
+>>> summary = {"meta": {"episodes": 2, "steps": 5, "seed": 0, "command": "vpp-eval policy=random"},
+...            "policies": {"random": {"roi_coverage": 0.2, "roi_coverage_ci": 0.1, "occupied_coverage": 0.3,
+...                                    "occupied_coverage_ci": 0.1, "roi_auc": 0.1, "collisions": 1.0,
+...                                    "path_length_m": 3.0, "decision_ms": 0.1}}}
+>>> _ = (run / "summary.json").write_text(json.dumps(summary))
+>>> page = results_page(run, out=run / "site" / "results.md")
+>>> "vpp-eval policy=random" in page.read_text() and "| random | 0.200 ± 0.100" in page.read_text()
+True
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import shutil
+from pathlib import Path
+
+__all__ = ["PAPER_COMPARISON", "PAPER_GENERALISATION", "results_page"]
+
+#: The paper's P3D comparison (30 episodes of 400 steps, epsilon 0.15): ROI, occupied coverage.
+PAPER_COMPARISON = {"learned": (0.73, 0.85), "perimeter": (0.40, 0.55), "random": (0.22, 0.35)}
+#: The paper's Table I: ROI coverage at 400 steps of the policy trained on 4 plants.
+PAPER_GENERALISATION = {2: 0.745, 4: 0.726, 6: 0.722, 8: 0.675}
+
+
+def _read(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"results page: {path} does not exist (is this a vpp-eval run directory?)") from None
+    except json.JSONDecodeError as error:
+        raise ValueError(f"results page: {path} is not valid JSON ({error})") from None
+
+
+def _paper(label: str) -> str:
+    key = "learned" if label.startswith("learned") else label
+    if key not in PAPER_COMPARISON:
+        return "-"
+    roi, occupied = PAPER_COMPARISON[key]
+    return f"{roi:.2f} / {occupied:.2f}"
+
+
+def _comparison(summary: dict) -> list[str]:
+    meta = summary["meta"]
+    lines = [
+        f"`{meta.get('command', 'vpp-eval')}`",
+        "",
+        f"{meta['episodes']} episodes of {meta['steps']} steps, seed {meta['seed']}; coverage of observable "
+        "cells at the last step, mean ± 95 % CI; ROI AUC is the area under the ROI coverage curve (1 = all "
+        "found at once).",
+        "",
+        "| policy | ROI coverage | occupied coverage | ROI AUC | collisions | path (m) | decision (ms) "
+        "| paper (ROI / occupied) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, s in summary["policies"].items():
+        lines.append(
+            f"| {label} | {s['roi_coverage']:.3f} ± {s['roi_coverage_ci']:.3f} | "
+            f"{s['occupied_coverage']:.3f} ± {s['occupied_coverage_ci']:.3f} | {s['roi_auc']:.3f} | "
+            f"{s['collisions']:.1f} | {s['path_length_m']:.1f} | {s['decision_ms']:.1f} | {_paper(label)} |"
+        )
+    return lines
+
+
+def _generalisation(study: dict) -> list[str]:
+    meta, table = study["meta"], study["generalisation"]
+    counts = [int(n) for n in meta["plants"]]
+    lines = [
+        f"`{meta.get('command', 'vpp-eval')}`",
+        "",
+        f"ROI coverage of observable cells after {meta['steps']} steps, mean ± 95 % CI over "
+        f"{meta['episodes']} episodes per plant count (seed {meta['seed']}).",
+        "",
+        "| policy | " + " | ".join(f"{n} plants" for n in counts) + " |",
+        "|---|" + "---|" * len(counts),
+    ]
+    for label, per_count in table.items():
+        cells = [per_count[str(n)] for n in counts]
+        lines.append(
+            f"| {label} | " + " | ".join(f"{c['roi_coverage']:.3f} ± {c['roi_coverage_ci']:.3f}" for c in cells) + " |"
+        )
+    paper = [f"{PAPER_GENERALISATION[n]:.3f}" if n in PAPER_GENERALISATION else "-" for n in counts]
+    lines.append("| paper (learned, eps 0.15) | " + " | ".join(paper) + " |")
+    return lines
+
+
+def _command(run_dir: Path, program: str) -> str:
+    """The command line of a Hydra run, from its ``.hydra/overrides.yaml``."""
+    overrides = run_dir / ".hydra" / "overrides.yaml"
+    if not overrides.is_file():
+        return program
+    items = [line[2:].strip() for line in overrides.read_text().splitlines() if line.startswith("- ")]
+    return " ".join([program, *(shlex.quote(item) for item in items)])
+
+
+def _training(run_dir: Path) -> list[str]:
+    """Frames, episodes, wall time and rate of a training run: from its ``summary.json``
+    when it finished, else from its last checkpoint and its logged frames per second."""
+    if (run_dir / "summary.json").is_file():
+        facts = _read(run_dir / "summary.json")
+    else:
+        from vpp.agents.checkpoint import checkpoint_info
+
+        checkpoint = run_dir / "checkpoints" / "last.pt"
+        if not checkpoint.is_file():
+            raise ValueError(f"results page: {run_dir} has neither summary.json nor {checkpoint}")
+        facts = checkpoint_info(checkpoint)
+        fps_log = run_dir / "train" / "scalars" / "fps.csv"
+        if fps_log.is_file() and fps_log.read_text().strip():
+            facts["fps"] = float(fps_log.read_text().strip().splitlines()[-1].split(",")[-1])
+    rows = {
+        "frames (environment steps)": facts.get("frames"),
+        "episodes": facts.get("episodes"),
+        "wall time (h)": round(facts["wall_s"] / 3600, 2) if facts.get("wall_s") else None,
+        "frames per second (collection and learning)": round(facts["fps"], 1) if facts.get("fps") else None,
+    }
+    return [f"`{_command(run_dir, 'vpp-train')}`", "", *[f"- {k}: {v}" for k, v in rows.items() if v is not None]]
+
+
+def results_page(
+    comparison: str | Path,
+    study: str | Path | None = None,
+    training: str | Path | None = None,
+    out: str | Path = "docs/results.md",
+) -> Path:
+    """Write the Results page from a comparison run (and a generalisation study, and the
+    training run of the learned policy); copies the comparison's ``coverage.png`` beside it.
+
+    Raises:
+        ValueError: naming the file, when a run directory lacks its results.
+    """
+    comparison, out = Path(comparison), Path(out)
+    summary = _read(comparison / "summary.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lines = [
+        "# Results",
+        "",
+        "Generated by `python -m vpp.evaluation.report` from the run directories named below: every number "
+        "comes from a run, with the command that made it. The paper's figures are from its Table I and "
+        "Fig. 6 (REFERENCE.md).",
+        "",
+    ]
+    if training is not None:
+        lines += ["## The learned policy's training run", "", *_training(Path(training)), ""]
+    lines += ["## Policies on the same episodes (the paper's Fig. 6)", "", *_comparison(summary), ""]
+    plot = comparison / "coverage.png"
+    if plot.is_file():
+        images = out.parent / "images" / "results"
+        images.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(plot, images / "coverage.png")
+        lines += ["![Coverage against step for every policy, with 95 % bands](images/results/coverage.png)", ""]
+    if study is not None:
+        lines += ["## Generalisation to other plant counts (the paper's Table I)", ""]
+        lines += [*_generalisation(_read(Path(study) / "generalisation.json")), ""]
+    out.write_text("\n".join(lines))
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Write the docs' Results page from vpp-eval run directories.")
+    parser.add_argument("comparison", help="a vpp-eval run directory (summary.json, coverage.png)")
+    parser.add_argument("--study", help="a vpp-eval plants=[...] run directory (generalisation.json)")
+    parser.add_argument("--training", help="the vpp-train run directory of the learned policy (summary.json)")
+    parser.add_argument("--out", default="docs/results.md")
+    args = parser.parse_args(argv)
+    print(results_page(args.comparison, args.study, args.training, args.out))
+
+
+if __name__ == "__main__":
+    main()
