@@ -11,6 +11,7 @@ episodes: 30            # one per environment, run in parallel
 steps: 400
 seed: 0
 device: cpu
+progress: true          # a progress bar over each policy's episodes (run side by side)
 checkpoint: null        # policy=learned: a vpp-train checkpoints/last.pt (its run's .hydra/ beside it)
 epsilon: 0.0            # policy=learned: 0 greedy; the paper evaluated with 0.15; a list gives each
 plants: null            # a list, e.g. [2,4,6,8]: the generalisation study (one evaluation per count)

@@ -124,7 +124,7 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
     results, first_env = {}, None
     for name in tqdm(names, desc="policies", disable=len(names) == 1):
         for label, env, policy in _instances(cfg, name):
-            results[label] = run_episodes(env, policy, int(cfg.steps))
+            results[label] = run_episodes(env, policy, int(cfg.steps), progress=bool(cfg.progress), label=label)
             if first_env is None:
                 first_env = env
     meta = {

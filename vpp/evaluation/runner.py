@@ -19,6 +19,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
+from tqdm.auto import tqdm
 
 from vpp.envs.p3d import COVERAGE_KEYS
 from vpp.evaluation.metrics import area_under_curve, mean_ci
@@ -39,17 +40,33 @@ class _Timed:
         return out
 
 
-def run_episodes(env: EnvBase, policy: Callable, steps: int) -> dict[str, torch.Tensor]:
+def run_episodes(
+    env: EnvBase, policy: Callable, steps: int, progress: bool = False, label: str = "episodes"
+) -> dict[str, torch.Tensor]:
     """One episode of ``steps`` steps per environment of ``env`` under ``policy``.
+
+    The episodes run side by side (one per environment), so ``progress`` shows a bar over
+    their steps, with the mean ROI coverage so far.
 
     Returns ``(episodes, steps)`` tensors: each coverage key, ``new_free``, ``collision``,
     ``path_length`` (cumulative metres), ``decision_ms`` (per env, per step), and
     ``pose`` ``(episodes, steps, 6)``. A terminated episode keeps its final values.
     """
     timed = _Timed(policy)
-    with torch.no_grad():
-        first = env.reset()
-        td = env.rollout(steps, policy=timed, tensordict=first, break_when_any_done=False, auto_reset=False)
+    bar = tqdm(total=steps, desc=f"{label} ({env.batch_size[0]} side by side)", unit="step", disable=not progress)
+
+    def advance(_env, td: TensorDictBase) -> None:
+        bar.update(1)
+        bar.set_postfix(roi_cov=f"{float(td['next', 'coverage', 'roi_observable'].mean()):.2f}")
+
+    try:
+        with torch.no_grad():
+            first = env.reset()
+            td = env.rollout(
+                steps, policy=timed, callback=advance, tensordict=first, break_when_any_done=False, auto_reset=False
+            )
+    finally:
+        bar.close()
     nxt = td["next"]
     out = {key: nxt["coverage", key].squeeze(-1).cpu() for key in COVERAGE_KEYS}
     out["new_free"] = nxt["new_free"].squeeze(-1).cpu()
