@@ -2,7 +2,8 @@
 
 The package is layered (see ``DESIGN.md``): ``world`` <- ``scene`` <- ``sensor`` <- ...;
 a module imports only from the layers below it, and nothing below the entry points
-imports Hydra. ``vpp.make_env`` builds the transformed environment (imported on first use,
+imports Hydra. ``vpp.make_env`` builds the transformed environment (``vpp.make_arm_env`` the robot-arm
+one; both imported on first use,
 so ``import vpp`` stays light). Importing vpp registers the gymnasium adapter as
 ``"vpp/P3D-v0"`` (:mod:`vpp.gym`).
 """
@@ -12,14 +13,14 @@ from __future__ import annotations
 from typing import Any
 
 __version__ = "0.1.0"
-__all__ = ["make_env"]
+__all__ = ["make_arm_env", "make_env"]
 
 
 def __getattr__(name: str) -> Any:
-    if name == "make_env":
-        from vpp.make import make_env
+    if name in ("make_env", "make_arm_env"):
+        import vpp.make
 
-        return make_env
+        return getattr(vpp.make, name)
     raise AttributeError(f"module 'vpp' has no attribute {name!r}")
 
 

@@ -16,11 +16,12 @@ False
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torchrl.envs import (
     Compose,
+    EnvBase,
     ExcludeTransform,
     InitTracker,
     RewardSum,
@@ -38,7 +39,10 @@ from vpp.transforms.pose_history import PoseHistory
 from vpp.transforms.reward import ExplorationReward
 from vpp.transforms.visit_map import VisitMap
 
-__all__ = ["PAPER_REWARD", "make_env"]
+if TYPE_CHECKING:
+    from vpp.envs.arm import ArmConfig
+
+__all__ = ["PAPER_REWARD", "make_arm_env", "make_env"]
 
 #: The paper's reward weights: R = 200 N_roi + 1 N_occ + 100 N_visit.
 PAPER_REWARD: dict[str, Any] = {"terms": {"roi": 200.0, "occupied": 1.0, "visit": 100.0}, "scale": 1.0}
@@ -145,6 +149,18 @@ def make_env(
         device=device,
         seed=seed,
     )
+    return _transformed(base, reward, max_steps, pose_history, observation_map, visit_map)
+
+
+def _transformed(
+    base: EnvBase,
+    reward: Mapping[str, Any] | None,
+    max_steps: int | None,
+    pose_history: int,
+    observation_map: Mapping[str, Any] | None,
+    visit_map: Mapping[str, Any] | None,
+) -> TransformedEnv:
+    """The paper's observations and reward on top of a P3D or arm env (same keys out)."""
     reward_fields = _plain(reward, "reward") or dict(PAPER_REWARD)
     unknown = set(reward_fields) - {"terms", "scale"}
     if unknown or "terms" not in reward_fields:
@@ -161,3 +177,41 @@ def make_env(
         InitTracker(),
     )
     return TransformedEnv(base, transforms)
+
+
+def make_arm_env(
+    num_envs: int = 1,
+    seed: int = 0,
+    arm: ArmConfig | Mapping[str, Any] | None = None,
+    reward: Mapping[str, Any] | None = None,
+    max_steps: int | None = 300,
+    pose_history: int = 5,
+    observation_map: Mapping[str, Any] | None = None,
+    visit_map: Mapping[str, Any] | None = None,
+) -> TransformedEnv:
+    """The robot-arm env (:class:`~vpp.envs.arm.ArmEnv`) with the same transforms as
+    :func:`make_env`, so the same networks and policies plug in.
+
+    Args:
+        arm: :class:`~vpp.envs.arm.ArmConfig` fields (``conf/env/arm.yaml``'s ``arm``).
+        the rest: as :func:`make_env`.
+
+    >>> env = make_arm_env(arm={"resolution": 0.02, "image": [32, 24]})
+    >>> env.reset()["observation_map"].shape
+    torch.Size([1, 20, 18, 36])
+    """
+    from vpp.envs.arm import ArmConfig, ArmEnv  # PyBullet loads only for the arm env
+
+    if not isinstance(arm, ArmConfig):
+        fields = _plain(arm, "arm")
+        for key in ("world_size", "image", "plants"):
+            if isinstance(fields.get(key), list | tuple):
+                fields[key] = tuple(fields[key])
+        if isinstance(fields.get("plant_offsets"), list | tuple):
+            fields["plant_offsets"] = tuple(tuple(o) for o in fields["plant_offsets"])
+        try:
+            arm = ArmConfig(**fields)
+        except TypeError as error:
+            raise ValueError(f"make_arm_env: bad arm config {fields}: {error}") from error
+    base = ArmEnv(num_envs=num_envs, config=arm, seed=seed)
+    return _transformed(base, reward, max_steps, pose_history, observation_map, visit_map)

@@ -11,7 +11,7 @@
 2
 """
 
-from vpp.scene.layout import PlacedPlant, PlantSource, Scene, SceneConfig, make_scene
+from vpp.scene.layout import PlacedPlant, PlantSource, Scene, SceneConfig, make_scene, place_plants
 from vpp.scene.plants import PRESETS, PlantParams, cached_plant, generate_plant
 from vpp.scene.templates import (
     VG07_6_FRUIT_SCALE,
@@ -43,5 +43,6 @@ __all__ = [
     "load_plant",
     "load_vg07_6",
     "make_scene",
+    "place_plants",
     "read_fruit_boxes",
 ]

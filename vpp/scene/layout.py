@@ -32,7 +32,7 @@ from vpp.scene.templates import Fruit, PlantTemplate
 from vpp.world.grid import GridGeometry, LabelGrid
 from vpp.world.labels import Label
 
-__all__ = ["PlacedPlant", "PlantSource", "Scene", "SceneConfig", "make_scene"]
+__all__ = ["PlacedPlant", "PlantSource", "Scene", "SceneConfig", "make_scene", "place_plants"]
 
 #: Where a scene's plants come from: a preset name, procedural parameters, or a template.
 PlantSource = str | PlantParams | PlantTemplate
@@ -191,6 +191,46 @@ def make_scene(config: SceneConfig, seed: int, templates: Sequence[PlantTemplate
         f"(largest plant footprint {draw.largest_footprint()} m) in max_attempts={config.max_attempts} "
         f"attempts; use fewer plants, less spacing or margin, or a larger world"
     )
+
+
+def place_plants(
+    world_size: Sequence[float],
+    resolution: float,
+    placements: Sequence[tuple[PlantTemplate, tuple[float, float]]],
+    seed: int = 0,
+) -> Scene:
+    """A scene with the given plants at the given places: ``(template, (x, y))``, the centre
+    of each plant's box in metres, standing on the ground.
+
+    For set-ups that need their plants where they are (the arm experiment's plants around
+    its pole) rather than at random. Boxes must lie in the world and not overlap.
+
+    >>> from vpp.scene.plants import PlantParams, generate_plant
+    >>> plant = generate_plant(PlantParams(), 0.05, seed=1)
+    >>> scene = place_plants((2.0, 2.0, 1.0), 0.05, [(plant, (0.5, 0.5)), (plant, (1.5, 1.5))])
+    >>> len(scene.plants), len(scene.fruits) == 2 * len(plant.fruits)
+    (2, True)
+    """
+    geometry = GridGeometry.from_bounds((0.0, 0.0, 0.0), world_size, resolution)
+    placed: list[tuple[_Draw, tuple[int, int]]] = []
+    taken = torch.zeros(geometry.shape[:2], dtype=torch.bool)
+    for index, (template, (x, y)) in enumerate(placements):
+        if not math.isclose(template.grid.geometry.resolution, resolution):
+            raise ValueError(
+                f"place_plants: plant {index} has resolution {template.grid.geometry.resolution}, "
+                f"the world {resolution}"
+            )
+        w, d, h = template.shape
+        x0, y0 = round(x / resolution - w / 2), round(y / resolution - d / 2)
+        if x0 < 0 or y0 < 0 or x0 + w > geometry.shape[0] or y0 + d > geometry.shape[1] or h > geometry.shape[2]:
+            raise ValueError(
+                f"place_plants: plant {index} at ({x}, {y}) m does not fit in the world {tuple(world_size)} m"
+            )
+        if bool(taken[x0 : x0 + w, y0 : y0 + d].any()):
+            raise ValueError(f"place_plants: plant {index} at ({x}, {y}) m overlaps another plant's box")
+        taken[x0 : x0 + w, y0 : y0 + d] = True
+        placed.append((_Draw(template, False, False, False, 0.0), (x0, y0)))
+    return _assemble(geometry, placed, int(seed))
 
 
 # -- internals --------------------------------------------------------------------------

@@ -1,0 +1,144 @@
+"""The PyBullet arm env: inverse kinematics, depth back-projection, colour thresholding,
+scans into the belief, and TorchRL's spec check."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+import vpp
+from vpp.envs.arm import ArmConfig, ArmEnv, red_pixels
+from vpp.envs.arm_sim import FOLIAGE_RGBA, FRUIT_RGBA, ArmSim, camera_rotation
+from vpp.evaluation.fruits import roi_keys
+from vpp.scene.layout import place_plants
+from vpp.world.labels import Label
+
+CAMERA = ArmConfig(image=(40, 30), v_fov_deg=47.0).camera  # horizontal FOV from the aspect, as PyBullet's
+
+
+def _empty_sim(sensing: str) -> ArmSim:
+    """The arm on its pole in an empty 2 m world, camera ahead and a little down."""
+    sim = ArmSim(place_plants((2.0, 2.0, 1.4), 0.02, []), CAMERA, base=(1.0, 1.0, 0.4), sensing=sensing)
+    start = np.array([1.5, 1.0, 0.85, 0.0, math.radians(17), 0.0])
+    assert sim.move_camera(start).executed
+    return sim
+
+
+@pytest.fixture(scope="module")
+def empty_sim():
+    sim = _empty_sim("raycast")
+    yield sim
+    sim.close()
+
+
+def _box(sim: ArmSim, centre, half, rgba) -> int:
+    return sim.add_box(centre, half, rgba)
+
+
+def test_inverse_kinematics_reaches_reachable_poses_and_refuses_the_rest(empty_sim):
+    sim = empty_sim
+    pose = sim.camera_pose()
+    for delta in ([0.1, 0, 0, 0, 0, 0], [0, 0, 0.1, 0, 0, 0], [0, 0, 0, math.radians(15), 0, 0]):
+        target = pose + np.array(delta)
+        result = sim.move_camera(target)
+        assert result.executed, result.reason
+        reached = sim.camera_pose()
+        assert np.linalg.norm(reached[:3] - target[:3]) < 0.01
+        rotation = camera_rotation(reached[3:6]).T @ camera_rotation(target[3:6])
+        assert math.degrees(math.acos(min(1.0, (np.trace(rotation) - 1) / 2))) < 3.0
+        assert result.seconds > 0
+        pose = reached
+    before = sim.joints()
+    far = pose + np.array([1.5, 0, 0, 0, 0, 0])  # beyond the arm's reach
+    result = sim.move_camera(far)
+    assert not result.executed and "unreachable" in result.reason
+    assert sim.joints() == pytest.approx(before)  # a refused move leaves the arm where it was
+    into_pole = np.array([1.0, 1.0, 0.3, 0.0, 0.0, 0.0])
+    assert not sim.move_camera(into_pole).executed
+
+
+def test_depth_of_a_known_box_back_projects_onto_its_face(empty_sim):
+    sim = empty_sim
+    pose = sim.camera_pose()
+    forward = camera_rotation(pose[3:6])[:, 0]
+    centre = pose[:3] + 0.7 * forward
+    body = _box(sim, centre, [0.1, 0.3, 0.3], FOLIAGE_RGBA)
+    face_x = centre[0] - 0.1  # the near face: the plane x = face_x (the camera looks along +x)
+    try:
+        distance, _, seg = sim.render()
+        rays = CAMERA.ray_directions(dtype=torch.float64).numpy() @ camera_rotation(pose[3:6]).T
+        hit = np.isfinite(distance) & (seg == body)
+        assert hit.mean() > 0.2
+        points = pose[:3] + distance[hit][:, None] * rays[hit]
+        # on the face and within its edges (the default sensing casts the rays: exact)
+        assert np.abs(points[:, 0] - face_x).max() < 1e-4
+        assert np.abs(points[:, 1:] - centre[1:]).max() <= 0.3 + 1e-4
+    finally:
+        sim.client.removeBody(body)
+
+
+@pytest.mark.parametrize("sensing", ["raycast", "render"])
+def test_colour_thresholding_finds_the_fruit_pixels(sensing):
+    sim = _empty_sim(sensing)  # "render": PyBullet's shaded getCameraImage
+    pose = sim.camera_pose()
+    rotation = camera_rotation(pose[3:6])
+    ahead = pose[:3] + 0.7 * rotation[:, 0]
+    fruit = _box(sim, ahead + 0.12 * rotation[:, 1], [0.05, 0.05, 0.05], FRUIT_RGBA)
+    leaf = _box(sim, ahead - 0.12 * rotation[:, 1], [0.05, 0.05, 0.05], FOLIAGE_RGBA)
+    try:
+        _, rgb, seg = sim.render()
+        found, truth = red_pixels(rgb), seg == fruit
+        assert truth.sum() > 20
+        assert (found & truth).sum() / (found | truth).sum() > 0.9  # the fruit, and nothing else
+        assert not (found & (seg == leaf)).any()
+    finally:
+        sim.close()
+
+
+@pytest.fixture(scope="module")
+def facing_a_plant():
+    # one fruiting plant straight ahead of the start pose (the start looks along the plants' mean heading)
+    config = ArmConfig(
+        world_size=(3.0, 2.4, 1.4), resolution=0.02, plant_offsets=((1.0, 0.0),), fruit_plants=1, image=(48, 36)
+    )
+    env = ArmEnv(num_envs=2, config=config, seed=0)
+    yield env
+    env.close()
+
+
+def test_scans_mark_the_fruit_cells_roi(facing_a_plant):
+    env = facing_a_plant
+    td = env.reset()
+    assert float(td["coverage", "roi"].min()) > 0  # the first frame already sees fruit
+    truth = env.scene.ground_truth.labels.reshape(-1)
+    labels = env.belief.labels().reshape(2, -1)
+    for b in range(2):
+        found = torch.nonzero(labels[b] == Label.ROI).reshape(-1)
+        true, false = roi_keys(found, truth)
+        assert true > 0 and true >= 4 * false  # red pixels land in fruit cells
+    assert int(td["new_roi"].min()) > 0 and int(td["new_free"].min()) > 0
+
+
+def test_specs_and_the_shared_transforms():
+    env = vpp.make_arm_env(num_envs=1, arm={"resolution": 0.02, "image": [24, 18]}, max_steps=4)
+    check_env_specs(env)
+    td = env.rollout(4, break_when_any_done=False)
+    assert td["next", "observation_map"].shape == (1, 4, 20, 18, 36)
+    assert td["next", "pose_history"].shape == (1, 4, 5, 6)
+    assert bool(td["next", "truncated"][0, -1])  # the step budget
+    clock = td["next", "sim_time"].reshape(-1)
+    assert (clock.diff() >= 0).all()
+    env.close()
+
+
+def test_the_time_budget_truncates():
+    env = ArmEnv(num_envs=1, config=ArmConfig(resolution=0.02, image=(16, 12), time_budget=1.0))
+    turns = iter([8, 9] * 30)  # yaw left, yaw right, ...: always reachable, each costs joint travel
+    td = env.rollout(60, policy=lambda td: td.set("action", torch.tensor([next(turns)])), break_when_any_done=True)
+    assert bool(td["next", "truncated"][0, -1]) and float(td["next", "sim_time"][0, -1]) >= 1.0
+    assert td.shape[1] < 60
+    env.close()

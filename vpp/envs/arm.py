@@ -1,0 +1,354 @@
+"""The paper's second experiment without ROS: an RGB-D camera on a robot arm, in PyBullet.
+
+:class:`ArmEnv` is a batched TorchRL ``EnvBase`` with the same outputs as
+:class:`~vpp.envs.P3DEnv` (``pose``, ``pose_delta``, new-cell counts, ``collision``,
+``coverage``, the ``belief`` by reference), so the same observation-map, pose-history and
+reward transforms, the same networks and the same policies plug in
+(:func:`vpp.make_arm_env`). Each environment is one :class:`~vpp.envs.arm_sim.ArmSim`:
+a Franka Panda on a pole among four plants (two of them with fruit), headless.
+
+- **Actions**: the ten of the P3D env as camera pose changes (default 0.1 m, 15 deg),
+  reached through inverse kinematics; a target the arm cannot reach, or one where it
+  would touch itself, the pole or a plant, is not executed and reports ``collision``.
+- **Time**: each executed move costs the slowest joint's travel over its velocity limit
+  (``sim_time``, seconds); an episode is truncated at ``time_budget`` (120 s, as the
+  paper), and ``StepCounter`` truncates at a step budget too.
+- **Sensing**: a depth and colour image along the camera's rays, by default cast against
+  the bodies' meshes (``rayTestBatch``, exact), or from ``getCameraImage``
+  (``sensing="render"``, off by millimetres to centimetres at edges); ROI pixels are found
+  by red-colour thresholding (as the paper; ``roi_detection="segmentation"`` uses the
+  segmentation instead); the points go into a
+  ``probabilistic`` :class:`~vpp.world.BeliefMap` (OctoMap's update, rays from the camera
+  to each point).
+- **Coverage**: of the scene's true ROI and occupied cells; the ``*_observable`` keys equal
+  the plain ones here (no observability analysis for the arm's reach).
+
+>>> env = ArmEnv(num_envs=1, config=ArmConfig(resolution=0.02, image=(32, 24)))
+>>> td = env.rollout(2)
+>>> td["next", "sim_time"].shape
+torch.Size([1, 2, 1])
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from scipy.ndimage import binary_erosion
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, NonTensor, Unbounded
+from torchrl.envs import EnvBase
+
+from vpp.envs.actions import ActionSet
+from vpp.envs.arm_sim import ArmSim
+from vpp.envs.p3d import COVERAGE_KEYS
+from vpp.scene.layout import Scene, place_plants
+from vpp.scene.plants import PlantParams, cached_plant
+from vpp.sensor.camera import PinholeCamera, rotation_from_ypr
+from vpp.sensor.depth_camera import integrate_points
+from vpp.world.belief import BeliefMap
+from vpp.world.grid import GridGeometry
+from vpp.world.labels import Label
+
+__all__ = ["ArmConfig", "ArmEnv", "red_pixels"]
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """The arm experiment's set-up (defaults after the paper's ROS environment).
+
+    Attributes:
+        world_size, resolution: the mapped world (metres); the pole stands at its centre.
+        pole_height: the arm's base sits on top of the pole.
+        plant_offsets: plant centres relative to the pole (x, y metres).
+        fruit_plants: how many of the plants (the first ones) bear fruit.
+        fruits_per_plant: fruits on each fruit-bearing plant (2 x 7 = the paper's 14).
+        plant_seed: seeds the plants' shapes.
+        image: camera width, height (pixels); ``v_fov_deg`` the vertical field of view
+            (the horizontal follows from the aspect), ``max_range`` metres.
+        move_step, turn_step_deg: the actions' step sizes.
+        time_budget: simulated seconds per episode.
+        roi_detection: ``"color"`` (red thresholding) or ``"segmentation"``.
+        roi_erosion: pixels taken off the edge of every ROI region before insertion
+            (an edge pixel's point can land beside the fruit: a false ROI cell).
+        sensing: ``"raycast"`` (exact depth, colours of the bodies hit) or ``"render"``
+            (``getCameraImage``; see :meth:`~vpp.envs.arm_sim.ArmSim.render`).
+        start_distance, start_height, start_pitch_deg: the camera's start, from the
+            pole's axis and above the arm's base, looking outward between two plants and
+            a little down (the arm reaches a level view that close to its base badly).
+    """
+
+    world_size: tuple[float, float, float] = (2.4, 2.4, 1.4)
+    resolution: float = 0.01
+    pole_height: float = 0.4
+    plant_offsets: tuple[tuple[float, float], ...] = ((0.6, 0.6), (-0.6, -0.6), (0.6, -0.6), (-0.6, 0.6))
+    fruit_plants: int = 2
+    fruits_per_plant: int = 7
+    plant_seed: int = 0
+    image: tuple[int, int] = (64, 48)
+    v_fov_deg: float = 58.0
+    max_range: float = 1.5
+    move_step: float = 0.1
+    turn_step_deg: float = 15.0
+    time_budget: float = 120.0
+    roi_detection: str = "color"
+    roi_erosion: int = 0
+    sensing: str = "raycast"
+    start_distance: float = 0.5
+    start_height: float = 0.45
+    start_pitch_deg: float = 17.0
+    plants: tuple[str, ...] = field(default=("default",))
+
+    def __post_init__(self) -> None:
+        if self.roi_detection not in ("color", "segmentation"):
+            raise ValueError(f"ArmConfig.roi_detection must be 'color' or 'segmentation', got {self.roi_detection!r}")
+        if not 0 <= self.fruit_plants <= len(self.plant_offsets):
+            raise ValueError(
+                f"ArmConfig.fruit_plants must lie in [0, {len(self.plant_offsets)}], got {self.fruit_plants}"
+            )
+        if self.time_budget <= 0 or self.move_step <= 0 or self.max_range <= 0:
+            raise ValueError("ArmConfig: time_budget, move_step and max_range must be positive")
+
+    @property
+    def camera(self) -> PinholeCamera:
+        width, height = self.image
+        h_fov = 2 * math.degrees(math.atan(width / height * math.tan(math.radians(self.v_fov_deg) / 2)))
+        return PinholeCamera(
+            h_fov_deg=h_fov, v_fov_deg=self.v_fov_deg, width=width, height=height, max_range=self.max_range
+        )
+
+    @property
+    def pole(self) -> tuple[float, float]:
+        return (self.world_size[0] / 2, self.world_size[1] / 2)
+
+    def scene(self) -> Scene:
+        """The four plants around the pole (the fruit-bearing ones first)."""
+        placements = []
+        for k, (dx, dy) in enumerate(self.plant_offsets):
+            fruits = self.fruits_per_plant if k < self.fruit_plants else 0
+            params = PlantParams.preset(self.plants[k % len(self.plants)], num_fruits=fruits)
+            template = cached_plant(params, self.plant_seed + k, self.resolution)
+            placements.append((template, (self.pole[0] + dx, self.pole[1] + dy)))
+        return place_plants(self.world_size, self.resolution, placements, seed=self.plant_seed)
+
+
+def red_pixels(rgb: np.ndarray, min_red: int = 120, max_other: float = 0.5) -> np.ndarray:
+    """ROI pixels by colour, as the paper: red well above green and blue.
+
+    A pixel is ROI when its red channel is at least ``min_red`` and green and blue are
+    both below ``max_other`` times the red (shading keeps the ratio, not the level).
+    """
+    rgb = rgb.astype(np.float64)
+    red, green, blue = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return (red >= min_red) & (green < max_other * red) & (blue < max_other * red)
+
+
+class ArmEnv(EnvBase):
+    """Batched robot-arm environment; outputs as :class:`~vpp.envs.P3DEnv` plus ``sim_time``.
+
+    Args:
+        num_envs: batch size (one PyBullet client each).
+        config: the set-up.
+        seed: start-pose draws.
+    """
+
+    def __init__(self, num_envs: int = 1, config: ArmConfig | None = None, seed: int | None = 0) -> None:
+        super().__init__(device=torch.device("cpu"), batch_size=torch.Size([num_envs]))
+        self.config = config or ArmConfig()
+        cfg = self.config
+        self.scene = cfg.scene()
+        self.geometry = GridGeometry.from_bounds((0.0, 0.0, 0.0), cfg.world_size, cfg.resolution)
+        self.actions = ActionSet.standard(
+            move_step=cfg.move_step, turn_step_deg=cfg.turn_step_deg, pitch_limit_deg=80.0
+        )
+        self.camera = cfg.camera
+        base = (*cfg.pole, cfg.pole_height)
+        self.sims = [ArmSim(self.scene, self.camera, base, sensing=cfg.sensing) for _ in range(num_envs)]
+        self.belief = BeliefMap(self.geometry, num_envs, mode="probabilistic")
+        labels = self.scene.ground_truth.labels.reshape(-1)
+        self._roi_cells = torch.nonzero(labels == Label.ROI).squeeze(-1)
+        self._occupied_cells = torch.nonzero(labels == Label.OCCUPIED).squeeze(-1)
+        self._rays = torch.from_numpy(self.camera.ray_directions(dtype=torch.float64).reshape(-1, 3).numpy())
+        B = num_envs
+        self.pose = torch.zeros(B, 6, dtype=torch.float64)
+        self.clock = torch.zeros(B, 1, dtype=torch.float64)
+        self._last = {
+            "pose_delta": torch.zeros(B, 6),
+            "new_roi": torch.zeros(B, 1, dtype=torch.int64),
+            "new_occupied": torch.zeros(B, 1, dtype=torch.int64),
+            "new_free": torch.zeros(B, 1, dtype=torch.int64),
+            "collision": torch.zeros(B, 1, dtype=torch.bool),
+        }
+        self._make_specs()
+        self.set_seed(0 if seed is None else seed)
+
+    def _make_specs(self) -> None:
+        B = self.batch_size
+        count = Unbounded(shape=(*B, 1), dtype=torch.int64)
+        self.observation_spec = Composite(
+            pose=Unbounded(shape=(*B, 6), dtype=torch.float32),
+            pose_delta=Unbounded(shape=(*B, 6), dtype=torch.float32),
+            new_roi=count.clone(),
+            new_occupied=count.clone(),
+            new_free=count.clone(),
+            collision=Categorical(2, shape=(*B, 1), dtype=torch.bool),
+            sim_time=Unbounded(shape=(*B, 1), dtype=torch.float32),
+            coverage=Composite(
+                {k: Bounded(0.0, 1.0, shape=(*B, 1), dtype=torch.float32) for k in COVERAGE_KEYS}, shape=B
+            ),
+            belief=NonTensor(shape=B),
+            shape=B,
+        )
+        self.action_spec = Categorical(len(self.actions), shape=B, dtype=torch.int64)
+        self.reward_spec = Unbounded(shape=(*B, 1), dtype=torch.float32)
+        flag = Categorical(2, shape=(*B, 1), dtype=torch.bool)
+        self.done_spec = Composite(done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=B)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._generator = torch.Generator().manual_seed(0 if seed is None else int(seed))
+
+    # ------------------------------------------------------------------ reset
+    def _start(self, b: int) -> None:
+        """The camera between two plants, looking outward and a little down."""
+        cfg, sim = self.config, self.sims[b]
+        sim.set_joints(sim.home)
+        headings = sorted(math.atan2(dy, dx) for dx, dy in cfg.plant_offsets)
+        # between neighbouring plants: the mean heading of two of them, drawn at random
+        k = int(torch.randint(len(headings), (1,), generator=self._generator))
+        a, c = headings[k], headings[(k + 1) % len(headings)]
+        yaw = math.atan2(math.sin(a) + math.sin(c), math.cos(a) + math.cos(c))
+        x, y = cfg.pole
+        target = np.array(
+            [
+                x + cfg.start_distance * math.cos(yaw),
+                y + cfg.start_distance * math.sin(yaw),
+                cfg.pole_height + cfg.start_height,
+                yaw,
+                math.radians(cfg.start_pitch_deg),
+                0.0,
+            ]
+        )
+        result = sim.move_camera(target)
+        if not result.executed:
+            raise RuntimeError(
+                f"ArmEnv: the arm cannot reach its start pose {target.round(3).tolist()} ({result.reason})"
+            )
+        self.pose[b] = torch.from_numpy(sim.camera_pose())
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        B = self.batch_size[0]
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        rows = range(B) if mask is None else torch.nonzero(mask.reshape(B)).reshape(-1).tolist()
+        reset = torch.zeros(B, dtype=torch.bool)
+        for b in rows:
+            self._start(b)
+            self.clock[b] = 0.0
+            reset[b] = True
+        self.belief.reset(env_mask=reset)
+        for key in self._last:
+            self._last[key][reset] = 0
+        self._sense(list(rows))
+        out = self._outputs(torch.zeros(B, 1, dtype=torch.bool), torch.zeros(B, 1, dtype=torch.bool))
+        del out["reward"]
+        return out
+
+    # ------------------------------------------------------------------ step
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action").reshape(-1).long()
+        before = self.pose.clone()
+        candidate = self.actions.apply(before, action)
+        for b, sim in enumerate(self.sims):
+            result = sim.move_camera(candidate[b].numpy())
+            self._last["collision"][b] = not result.executed
+            if result.executed:
+                self.clock[b] += result.seconds
+                self.pose[b] = torch.from_numpy(sim.camera_pose())
+        self._last["pose_delta"] = self.actions.pose_delta(before, self.pose).float()
+        self._sense(list(range(self.batch_size[0])))
+        coverage = self._coverage()
+        found_all = coverage["roi"][0] >= coverage["roi"][1].clamp(min=1)
+        terminated = found_all.unsqueeze(-1)
+        truncated = self.clock >= self.config.time_budget
+        return self._outputs(terminated, truncated, coverage)
+
+    def _sense(self, rows: Sequence[int]) -> None:
+        """One RGB-D frame per environment of ``rows`` into the belief."""
+        rows = list(rows)
+        if not rows:
+            return
+        n, R = len(rows), self._rays.shape[0]
+        origins = self.pose[rows, :3].clone()
+        directions = torch.einsum("bij,rj->bri", rotation_from_ypr(self.pose[rows, 3:6]), self._rays)
+        distance = torch.empty(n, R, dtype=torch.float64)
+        is_roi = torch.empty(n, R, dtype=torch.bool)
+        for i, b in enumerate(rows):
+            depth, rgb, seg = self.sims[b].render()
+            if self.config.roi_detection == "color":
+                roi = red_pixels(rgb)
+            else:  # PyBullet packs the link index above bit 24; the body id is below
+                roi = np.isin(seg & ((1 << 24) - 1), self.sims[b].fruit_bodies) & (seg >= 0)
+            if self.config.roi_erosion > 0:
+                roi = binary_erosion(roi, iterations=self.config.roi_erosion)
+            # A measured point lies on a cell face: a quarter cell further along its ray
+            # puts it inside the cell it hit, not the free one in front.
+            distance[i] = torch.from_numpy(depth.reshape(-1)) + 0.25 * self.geometry.resolution
+            is_roi[i] = torch.from_numpy(roi.reshape(-1))
+        index = torch.tensor(rows)
+        whole = n == self.batch_size[0]
+        belief = self.belief if whole else self.belief.rows(index)
+        counts = integrate_points(belief, origins, directions, distance, is_roi, self.camera.max_range)
+        if not whole:
+            self.belief.set_rows(index, belief)
+        self._last["new_roi"][index] = counts[:, Label.ROI : Label.ROI + 1]
+        self._last["new_occupied"][index] = counts[:, Label.OCCUPIED : Label.OCCUPIED + 1]
+        self._last["new_free"][index] = counts[:, Label.FREE : Label.FREE + 1]
+
+    # ------------------------------------------------------------------ outputs
+    def _coverage(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        out = {}
+        for name, cells, wanted in (
+            ("roi", self._roi_cells, Label.ROI),
+            ("occupied", self._occupied_cells, Label.OCCUPIED),
+        ):
+            labels = self.belief.labels_at(cells.expand(self.batch_size[0], -1))
+            found = (labels == wanted) if wanted == Label.ROI else (labels >= wanted)
+            total = torch.full((self.batch_size[0],), cells.numel())
+            out[name] = out[name + "_observable"] = (found.sum(1), total)
+        return out
+
+    def _outputs(self, terminated, truncated, coverage=None) -> TensorDictBase:
+        B = self.batch_size
+        coverage = coverage or self._coverage()
+        ratios = {k: (f.float() / t.clamp(min=1).float()).unsqueeze(-1) for k, (f, t) in coverage.items()}
+        done = terminated | truncated
+        out = TensorDict(
+            {
+                "pose": self.pose.float(),
+                **{k: v.clone() for k, v in self._last.items()},
+                "sim_time": self.clock.float(),
+                "coverage": TensorDict(ratios, batch_size=B),
+                "reward": torch.zeros(*B, 1),
+                "done": done,
+                "terminated": terminated.clone(),
+                "truncated": truncated.clone(),
+            },
+            batch_size=B,
+        )
+        out.set_non_tensor("belief", self.belief)
+        return out
+
+    def found_cells(self, name: str) -> torch.Tensor:
+        """As :meth:`vpp.envs.P3DEnv.found_cells`: the true cells of ``name`` the belief holds."""
+        cells = self._roi_cells if name == "roi" else self._occupied_cells
+        labels = self.belief.labels_at(cells.expand(self.batch_size[0], -1))
+        found = (labels == Label.ROI) if name == "roi" else (labels >= Label.OCCUPIED)
+        return torch.where(found, cells.expand_as(labels), -1)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        for sim in self.sims:
+            sim.close()
+        self.sims = []
+        super().close(raise_if_closed=raise_if_closed)

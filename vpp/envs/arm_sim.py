@@ -1,0 +1,337 @@
+"""One PyBullet world of the robot-arm experiment: a Franka Panda on a pole among plants.
+
+:class:`ArmSim` owns one headless PyBullet client (``DIRECT``): the arm (from
+``pybullet_data``) on a pole, the plants of a :class:`~vpp.scene.Scene` as static meshes
+(foliage green, each fruit a separate red body) and an RGB-D camera at the arm's tool.
+:class:`~vpp.envs.arm.ArmEnv` holds one per environment.
+
+Camera poses use vpp's convention (``[x, y, z, yaw, pitch, roll]``, body x forward, y
+left, z up: :func:`~vpp.sensor.camera.rotation_from_ypr`); the tool frame looks along its
+own z axis, so the tool orientation is the camera's times a fixed offset.
+
+A move (:meth:`ArmSim.move_camera`) solves the inverse kinematics for the target camera
+pose, checks the solution reaches it (position and angle tolerances) and touches nothing
+(self, pole, plants), and only then executes it; its cost in simulated seconds is the
+slowest joint's travel over its velocity limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet
+import pybullet_data
+import torch
+from pybullet_utils.bullet_client import BulletClient
+
+from vpp.scene.layout import Scene
+from vpp.scene.meshes import voxel_surface
+from vpp.sensor.camera import PinholeCamera
+from vpp.world.labels import Label
+
+__all__ = ["ArmSim", "MoveResult", "camera_rotation"]
+
+#: Tool axes in camera coordinates: tool z = camera forward, tool x = camera up.
+_TOOL_IN_CAMERA = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+_TOOL_LINK = 11  # panda_grasptarget
+_ARM_JOINTS = 7
+FOLIAGE_RGBA = (0.15, 0.55, 0.15, 1.0)
+FRUIT_RGBA = (0.85, 0.08, 0.05, 1.0)
+
+
+def camera_rotation(ypr: np.ndarray) -> np.ndarray:
+    """``R = Rz(yaw) Ry(pitch) Rx(roll)``, as :func:`vpp.sensor.camera.rotation_from_ypr`."""
+    yaw, pitch, roll = ypr
+    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _ypr(rotation: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`camera_rotation` (pitch within +-90 degrees)."""
+    pitch = -math.asin(max(-1.0, min(1.0, rotation[2, 0])))
+    yaw = math.atan2(rotation[1, 0], rotation[0, 0])
+    roll = math.atan2(rotation[2, 1], rotation[2, 2])
+    return np.array([yaw, pitch, roll])
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    """What a move did: ``executed`` (else refused: ``reason``), its simulated ``seconds``."""
+
+    executed: bool
+    seconds: float
+    reason: str = ""
+
+
+class ArmSim:
+    """The PyBullet side of one arm environment.
+
+    Args:
+        scene: the plants (their cells become meshes; fruits separate red bodies).
+        camera: the RGB-D camera's intrinsics and range.
+        base: the arm's base position on top of the pole (metres).
+        position_tolerance, angle_tolerance_deg: how close the inverse kinematics must
+            bring the tool to a target for the move to count as reachable.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        camera: PinholeCamera,
+        base: tuple[float, float, float],
+        position_tolerance: float = 0.01,
+        angle_tolerance_deg: float = 3.0,
+        near: float = 0.03,
+        sensing: str = "raycast",
+    ) -> None:
+        if sensing not in ("raycast", "render"):
+            raise ValueError(f"ArmSim: sensing must be 'raycast' or 'render', got {sensing!r}")
+        self.sensing = sensing
+        self.client = BulletClient(connection_mode=pybullet.DIRECT)
+        self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
+        self.camera = camera
+        self.base = tuple(float(v) for v in base)
+        self.position_tolerance = float(position_tolerance)
+        self.angle_tolerance = math.radians(angle_tolerance_deg)
+        self.near = float(near)
+        c = self.client
+        flags = pybullet.URDF_USE_SELF_COLLISION | pybullet.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
+        self.arm = c.loadURDF("franka_panda/panda.urdf", basePosition=self.base, useFixedBase=True, flags=flags)
+        self.limits = [c.getJointInfo(self.arm, j)[8:12] for j in range(_ARM_JOINTS)]  # lower, upper, force, velocity
+        # Links close in the chain (and the hand with its fingers) overlap in the URDF's
+        # collision meshes at any configuration: their contacts are not collisions.
+        links = range(-1, c.getNumJoints(self.arm))
+        for i in links:
+            for j in links:
+                if i < j and (j - i <= 2 or i >= _ARM_JOINTS - 1):
+                    c.setCollisionFilterPair(self.arm, self.arm, i, j, 0)
+        self.pole = self._pole()
+        self.fruit_bodies: list[int] = []
+        self.plant_bodies: list[int] = []
+        self._plants(scene)
+        # what a ray that hits a body sees (raycast sensing): the body's colour
+        self.colours = {self.arm: (230, 230, 230), self.pole: (128, 128, 128)}
+        self.colours |= {b: tuple(round(255 * v) for v in FOLIAGE_RGBA[:3]) for b in self.plant_bodies}
+        self.colours |= {b: tuple(round(255 * v) for v in FRUIT_RGBA[:3]) for b in self.fruit_bodies}
+        self.home = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8]
+        self.set_joints(self.home)
+
+    # ------------------------------------------------------------------ building
+    def _pole(self) -> int:
+        c = self.client
+        height = self.base[2]
+        shape = c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=0.05, height=height)
+        visual = c.createVisualShape(pybullet.GEOM_CYLINDER, radius=0.05, length=height, rgbaColor=(0.5, 0.5, 0.5, 1))
+        position = (self.base[0], self.base[1], height / 2 - 0.005)  # just below the arm's base plate
+        return c.createMultiBody(0, shape, visual, basePosition=position)
+
+    def _mesh_body(self, mask: np.ndarray, origin, resolution: float, rgba) -> int | None:
+        vertices, faces = voxel_surface(mask, origin, resolution)
+        if len(faces) == 0:
+            return None
+        c = self.client
+        v, f = vertices.tolist(), faces.reshape(-1).tolist()
+        shape = c.createCollisionShape(
+            pybullet.GEOM_MESH, vertices=v, indices=f, flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH
+        )
+        visual = c.createVisualShape(pybullet.GEOM_MESH, vertices=v, indices=f, rgbaColor=rgba)
+        return c.createMultiBody(0, shape, visual)
+
+    def _plants(self, scene: Scene) -> None:
+        labels = scene.ground_truth.labels.numpy()
+        geo = scene.ground_truth.geometry
+        res = geo.resolution
+        for plant in scene.plants:
+            lo = [round(v / res) for v in plant.box_min]
+            hi = [round(v / res) for v in plant.box_max]
+            block = labels[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+            origin = tuple(geo.origin[i] + lo[i] * res for i in range(3))
+            body = self._mesh_body(block == int(Label.OCCUPIED), origin, res, FOLIAGE_RGBA)
+            if body is not None:
+                self.plant_bodies.append(body)
+            # Each fruit its own red body: its cells within its box.
+            index = plant.template.fruit_index.numpy()  # the stamped template: the box's shape
+            for k in range(1, int(index.max()) + 1 if index.size else 1):
+                fruit = (index == k) & (block == int(Label.ROI))
+                body = self._mesh_body(fruit, origin, res, FRUIT_RGBA)
+                if body is not None:
+                    self.fruit_bodies.append(body)
+
+    def add_box(self, centre, half_extents, rgba=FOLIAGE_RGBA, fruit: bool = False) -> int:
+        """A static box body (tests, props); ``fruit`` counts it as a fruit body."""
+        c = self.client
+        shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=list(half_extents))
+        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=rgba)
+        body = c.createMultiBody(0, shape, visual, basePosition=list(centre))
+        self.colours[body] = tuple(round(255 * v) for v in rgba[:3])
+        if fruit:
+            self.fruit_bodies.append(body)
+        return body
+
+    # ------------------------------------------------------------------ state
+    def joints(self) -> list[float]:
+        return [self.client.getJointState(self.arm, j)[0] for j in range(_ARM_JOINTS)]
+
+    def set_joints(self, q) -> None:
+        for j, value in enumerate(q):
+            self.client.resetJointState(self.arm, j, float(value))
+
+    def camera_pose(self) -> np.ndarray:
+        """The camera pose ``[x, y, z, yaw, pitch, roll]`` at the tool."""
+        position, quaternion = self.client.getLinkState(self.arm, _TOOL_LINK, computeForwardKinematics=True)[4:6]
+        tool = np.array(self.client.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
+        camera = tool @ _TOOL_IN_CAMERA.T  # tool = camera @ T  =>  camera = tool @ T^T
+        return np.concatenate((np.asarray(position), _ypr(camera)))
+
+    # ------------------------------------------------------------------ moving
+    def _touching(self) -> bool:
+        c = self.client
+        c.performCollisionDetection()
+        # penetration deeper than a millimetre, with anything (self-contacts of links that
+        # always touch in the URDF are filtered out at construction)
+        return any(contact[8] < -1e-3 for contact in c.getContactPoints(bodyA=self.arm))
+
+    def _solve(self, target: np.ndarray, quaternion: list[float], rounds: int = 8):
+        """Damped least-squares IK, re-linearised from each solution until it converges.
+
+        PyBullet's solver linearises at the current joint state, so each round sets the
+        joints to the last solution and solves again. The null-space limits cover every
+        movable joint (the fingers too), as PyBullet expects.
+        """
+        c = self.client
+        lower = [lim[0] for lim in self.limits] + [0.0, 0.0]
+        upper = [lim[1] for lim in self.limits] + [0.04, 0.04]
+        ranges = [u - lo for lo, u in zip(lower, upper, strict=True)]
+        rest = [*self.joints(), 0.02, 0.02]  # small moves: stay near where the arm is
+        goal = camera_rotation(target[3:6])
+        for _ in range(rounds):
+            solution = c.calculateInverseKinematics(
+                self.arm,
+                _TOOL_LINK,
+                target[:3].tolist(),
+                quaternion,
+                lowerLimits=lower,
+                upperLimits=upper,
+                jointRanges=ranges,
+                restPoses=rest,
+                maxNumIterations=100,
+                residualThreshold=1e-6,
+            )[:_ARM_JOINTS]
+            self.set_joints([min(max(v, lo), u) for v, lo, u in zip(solution, lower, upper, strict=False)])
+            reached = self.camera_pose()
+            error = float(np.linalg.norm(reached[:3] - target[:3]))
+            angle = _angle(camera_rotation(reached[3:6]), goal)
+            if error <= self.position_tolerance / 4 and angle <= self.angle_tolerance / 4:
+                break
+        return reached, error, angle
+
+    def move_camera(self, target: np.ndarray) -> MoveResult:
+        """Move the tool to camera pose ``target`` if the arm can reach it without contact."""
+        start = self.joints()
+        rotation = camera_rotation(target[3:6]) @ _TOOL_IN_CAMERA
+        quaternion = _quaternion(rotation)
+        _, error, angle = self._solve(target, quaternion)
+        q = self.joints()
+        reason = ""
+        if error > self.position_tolerance or angle > self.angle_tolerance:
+            reason = f"unreachable (off by {error * 100:.1f} cm, {math.degrees(angle):.1f} deg)"
+        elif self._touching():
+            reason = "contact"
+        if reason:
+            self.set_joints(start)
+            return MoveResult(False, 0.0, reason)
+        seconds = max(abs(a - b) / lim[3] for a, b, lim in zip(q, start, self.limits, strict=True))
+        return MoveResult(True, float(seconds))
+
+    # ------------------------------------------------------------------ sensing
+    def render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(distance, rgb, segmentation)`` of the camera at the tool, ``(H, W)`` each (rgb ``(H, W, 3)``).
+
+        ``distance`` is metres along each pixel's ray (``inf`` where nothing is within
+        range), matching :meth:`~vpp.sensor.camera.PinholeCamera.ray_directions`.
+
+        ``sensing="raycast"`` (default) casts those rays against the bodies' collision
+        meshes (``rayTestBatch``) and colours each pixel with the colour of the body it
+        hit; ``"render"`` takes ``getCameraImage`` (TinyRenderer). The renderer's image is
+        off by a few millimetres to centimetres at object edges at some poses (measured:
+        median 5 mm, 90th percentile 2.6 cm against the ray cast; half of the fruit pixels'
+        points landed outside the fruit's cells, against 4 % cast), so the cast is exact
+        and the default.
+        """
+        if self.sensing == "raycast":
+            return self._cast()
+        return self._render()
+
+    def _cast(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cam, c = self.camera, self.client
+        pose = self.camera_pose()
+        rays = cam.ray_directions(dtype=torch.float64).reshape(-1, 3).numpy() @ camera_rotation(pose[3:6]).T
+        starts = np.repeat(pose[None, :3], len(rays), axis=0)
+        ends = starts + cam.max_range * rays
+        hits = []
+        for i in range(0, len(rays), 8192):  # PyBullet's batch limit
+            hits += c.rayTestBatch(starts[i : i + 8192].tolist(), ends[i : i + 8192].tolist())
+        body = np.array([h[0] for h in hits], dtype=np.int64)
+        fraction = np.array([h[2] for h in hits], dtype=np.float64)
+        distance = np.where(body >= 0, fraction * cam.max_range, np.inf)
+        palette = np.full((max(max(self.colours), int(body.max())) + 1, 3), 128, dtype=np.uint8)  # unknown: grey
+        for b, colour in self.colours.items():
+            palette[b] = colour
+        rgb = np.where((body >= 0)[:, None], palette[np.maximum(body, 0)], 0).astype(np.uint8)
+        shape = (cam.height, cam.width)
+        return distance.reshape(shape), rgb.reshape(*shape, 3), body.reshape(shape)
+
+    def _render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cam, c = self.camera, self.client
+        pose = self.camera_pose()
+        rotation = camera_rotation(pose[3:6])
+        eye = pose[:3]
+        view = c.computeViewMatrix(eye.tolist(), (eye + rotation[:, 0]).tolist(), rotation[:, 2].tolist())
+        far = cam.max_range
+        projection = c.computeProjectionMatrixFOV(cam.v_fov_deg, cam.width / cam.height, self.near, far)
+        _, _, rgba, depth, seg = c.getCameraImage(
+            cam.width, cam.height, view, projection, renderer=pybullet.ER_TINY_RENDERER
+        )
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
+        depth = np.asarray(depth, dtype=np.float64).reshape(cam.height, cam.width)
+        z = far * self.near / (far - (far - self.near) * depth)  # metric depth along the optical axis
+        forward = cam.ray_directions(dtype=torch.float64)[..., 0].numpy()
+        distance = np.where(depth < 1.0 - 1e-6, z / forward, np.inf)
+        distance = np.where(distance <= far, distance, np.inf)
+        return distance, rgba[..., :3], np.asarray(seg).reshape(cam.height, cam.width)
+
+    def close(self) -> None:
+        self.client.disconnect()
+
+
+def _quaternion(rotation: np.ndarray) -> list[float]:
+    """``[x, y, z, w]`` of a rotation matrix (PyBullet's order)."""
+    m = rotation
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        return [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    i = int(np.argmax(np.diag(m)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+    q = [0.0, 0.0, 0.0, 0.0]
+    q[i] = 0.25 * s
+    q[j] = (m[j, i] + m[i, j]) / s
+    q[k] = (m[k, i] + m[i, k]) / s
+    q[3] = (m[k, j] - m[j, k]) / s
+    return q
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle of the rotation between two rotation matrices (radians)."""
+    cos = (np.trace(a.T @ b) - 1.0) / 2.0
+    return math.acos(max(-1.0, min(1.0, cos)))
