@@ -85,3 +85,12 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     assert "`vpp-eval`" in text and "frames (environment steps): 40" in text
     assert (tmp_path / "site" / "images" / "results" / "coverage.png").stat().st_size > 5_000
     assert "| policy | 1 plant | 2 plants |" in table and "| learned |" in table
+
+
+def test_vpp_eval_runs_in_the_robot_arm_env(tmp_path):
+    arm = ["env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "episodes=1", "steps=3"]
+    summary = run(_cfg("policy=random", *arm), tmp_path)
+    assert 0.0 <= summary["policies"]["random"]["occupied_coverage"] <= 1.0
+    assert (tmp_path / "trajectory.png").stat().st_size > 5_000
+    with pytest.raises(ValueError, match="needs a P3D env"):
+        run(_cfg("policy=perimeter", *arm), tmp_path / "perimeter")

@@ -140,7 +140,8 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
     plot_coverage_curves(curves, out_dir / "coverage.png", title=f"{cfg.episodes} episodes of {cfg.steps} steps")
     first = next(iter(results))
     base = first_env.base_env
-    plot_trajectory(base.episode_scene(0).scene, results[first]["pose"][0], out_dir / "trajectory.png", title=first)
+    scene = base.episode_scene(0).scene if hasattr(base, "episode_scene") else base.scene  # the arm env: one scene
+    plot_trajectory(scene, results[first]["pose"][0], out_dir / "trajectory.png", title=first)
     # The first policy's last observation map of episode 0, from the env's own transform.
     transform = next(t for t in first_env.transform if isinstance(t, ObservationMap))
     state = TensorDict({"pose": base.pose.to(torch.float32)}, batch_size=base.batch_size)

@@ -30,7 +30,7 @@ from vpp.agents.baselines import make_policy
 from vpp.agents.trainer import TrainConfig, train
 from vpp.envs import COVERAGE_KEYS
 from vpp.evaluation.runner import run_episodes
-from vpp.make import make_env
+from vpp.make import make_arm_env, make_env
 from vpp.models import build_qnet
 from vpp.viz import plot_coverage_curves
 
@@ -61,8 +61,15 @@ def validate(cfg: DictConfig) -> None:
 
 
 def env_from_config(cfg: DictConfig, **overrides):
-    """The env of a run's config (``env``, ``scene``, ``sensor``, ``reward``, ``device``)."""
+    """The env of a run's config (``env``, ``scene``, ``sensor``, ``reward``, ``device``).
+
+    ``env.type: arm`` (``conf/env/arm.yaml``) builds the robot-arm env instead; it has its
+    own scene and sensor (under ``env.arm``), so those groups and ``scene_pool`` are unused.
+    """
     kwargs = {**OmegaConf.to_container(cfg.env, resolve=True), **overrides}
+    if kwargs.pop("type", "p3d") == "arm":
+        kwargs.pop("scene_pool", None)
+        return make_arm_env(reward=cfg.reward, **kwargs)
     return make_env(scene=cfg.scene, sensor=cfg.sensor, reward=cfg.reward, device=cfg.device, **kwargs)
 
 

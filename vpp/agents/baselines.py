@@ -29,7 +29,9 @@ __all__ = ["BASELINES", "GreedyGainPolicy", "PerimeterPolicy", "RandomPolicy", "
 
 
 class RandomPolicy(EnvPolicy):
-    """Uniform over the actions."""
+    """Uniform over the actions (in any env with an action set: the P3D and the arm env)."""
+
+    any_env = True
 
     def act(self, tensordict: TensorDictBase) -> torch.Tensor:
         return torch.randint(self.num_actions, (self.env.batch_size[0],), generator=self.generator)

@@ -19,11 +19,15 @@ from vpp.envs.p3d import P3DEnv
 __all__ = ["EnvPolicy", "p3d_base"]
 
 
-def p3d_base(env: EnvBase) -> P3DEnv:
-    """The :class:`P3DEnv` under ``env`` (a ``TransformedEnv`` or the env itself)."""
+def p3d_base(env: EnvBase, any_env: bool = False) -> P3DEnv:
+    """The :class:`P3DEnv` under ``env`` (a ``TransformedEnv`` or the env itself).
+
+    With ``any_env``, any env with an ``actions`` set is accepted (policies that need
+    nothing else, such as ``random``, also act in the arm env).
+    """
     base = getattr(env, "base_env", env)
-    if not isinstance(base, P3DEnv):
-        raise ValueError(f"baseline policies need a P3D env, got {type(base).__name__}")
+    if not isinstance(base, P3DEnv) and not (any_env and hasattr(base, "actions")):
+        raise ValueError(f"this baseline policy needs a P3D env, got {type(base).__name__}")
     return base
 
 
@@ -35,10 +39,11 @@ class EnvPolicy(TensorDictModuleBase):
 
     in_keys: ClassVar[list] = []
     out_keys: ClassVar[list] = ["action"]
+    any_env: ClassVar[bool] = False  # True: needs only the env's action set
 
     def __init__(self, env: EnvBase, seed: int = 0) -> None:
         super().__init__()
-        self.env = p3d_base(env)
+        self.env = p3d_base(env, self.any_env)
         self.num_actions = len(self.env.actions)
         self.generator = torch.Generator().manual_seed(int(seed))
 
