@@ -13,6 +13,7 @@ nav:
       - The observation map: concepts/observation-map.md
       - Networks and learning: concepts/learning.md
       - Evaluation: concepts/evaluation.md
+      - The robot-arm environment: concepts/arm.md
   - Architecture: architecture.md
   - Performance: performance.md
 markdown_extensions:
