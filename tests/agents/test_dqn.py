@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -167,6 +169,9 @@ def test_checkpoint_round_trip_with_buffer_and_a_truncated_file(tmp_path):
     for key, value in agent.loss.state_dict().items():
         torch.testing.assert_close(fresh.loss.state_dict()[key], value)
     assert not list(tmp_path.glob("*.tmp"))  # the temporary file was renamed
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # an ordinary file, not mkstemp's owner-only
     broken = tmp_path / "broken.pt"
     broken.write_bytes(path.read_bytes()[:100])
     with pytest.raises(ValueError, match=r"broken\.pt"):

@@ -18,6 +18,12 @@ import torch
 __all__ = ["checkpoint_info", "load_checkpoint", "save_checkpoint"]
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = False, wall_s: float = 0.0) -> Path:
     """Write the agent's state, the frame count, the training wall time so far (seconds,
     over every resumed part) and the RNG states to ``path``."""
@@ -37,6 +43,7 @@ def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = Fa
             torch.save(state, f)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it owner-only; a checkpoint is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
