@@ -142,3 +142,17 @@ def test_the_time_budget_truncates():
     assert bool(td["next", "truncated"][0, -1]) and float(td["next", "sim_time"][0, -1]) >= 1.0
     assert td.shape[1] < 60
     env.close()
+
+
+def test_the_sampling_planner_acts_in_the_arm_env():
+    from vpp.agents import RoiSamplingPlanner
+
+    env = vpp.make_arm_env(num_envs=1, arm={"resolution": 0.04, "image": [24, 18]}, max_steps=6)
+    base = env.base_env
+    env.reset()
+    assert bool(base.move_allowed(base.pose[:, :3])[0])  # the start is a place the planner may choose
+    assert not bool(base.move_allowed(torch.tensor([[0.05, 0.05, 1.3]]))[0])  # out of reach
+    planner = RoiSamplingPlanner(env, seed=0, roi_candidates=4, frontier_candidates=4, random_candidates=4)
+    td = env.rollout(6, policy=planner, break_when_any_done=False)
+    assert ((td["action"] >= 0) & (td["action"] < 10)).all() and planner.planning_ms
+    env.close()

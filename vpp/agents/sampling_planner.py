@@ -51,6 +51,9 @@ __all__ = ["RoiSamplingPlanner"]
 class RoiSamplingPlanner(EnvPolicy):
     """Sample views at ROI and general frontiers, score gain minus movement cost, walk there.
 
+    Acts in the P3D env and in the arm env (which offers the same ``move_allowed``,
+    ``found_cells``, belief, camera and workspace bounds).
+
     Args:
         env: the P3D env (transformed or not).
         seed: the planner's random stream.
@@ -60,6 +63,8 @@ class RoiSamplingPlanner(EnvPolicy):
         cost_weight: utility lost per step of the walk (gains are scaled to 1 per plan).
         rays, roi_weight: of the :class:`~vpp.agents.view_gain.ViewGain`.
     """
+
+    any_env = True  # checked below: what it reads
 
     def __init__(
         self,
@@ -75,6 +80,9 @@ class RoiSamplingPlanner(EnvPolicy):
         roi_weight: float = 4.0,
     ) -> None:
         super().__init__(env, seed)
+        for needed in ("move_allowed", "found_cells", "belief", "geometry", "camera"):
+            if not hasattr(self.env, needed):
+                raise ValueError(f"rvp needs an env with {needed!r}, {type(self.env).__name__} has none")
         if min(roi_candidates, frontier_candidates, random_candidates) < 0:
             raise ValueError("rvp: candidate counts must be >= 0")
         if roi_candidates + frontier_candidates + random_candidates < 1:

@@ -42,7 +42,7 @@ class ViewGain:
     def __init__(
         self, env: P3DEnv, rays: int = 16, roi_weight: float = 4.0, max_range: float | None = None, chunk: int = 64
     ) -> None:
-        cam = env.camera.camera
+        cam = getattr(env.camera, "camera", env.camera)  # the P3D env's DepthCamera, or a PinholeCamera
         self.env = env
         self.camera = PinholeCamera(
             h_fov_deg=cam.h_fov_deg,

@@ -172,6 +172,16 @@ class ArmEnv(EnvBase):
         self._roi_cells = torch.nonzero(labels == Label.ROI).squeeze(-1)
         self._occupied_cells = torch.nonzero(labels == Label.OCCUPIED).squeeze(-1)
         self._rays = torch.from_numpy(self.camera.ray_directions(dtype=torch.float64).reshape(-1, 3).numpy())
+        # Where the camera may go, as planners see it (the inverse kinematics decides at
+        # execution): within the arm's reach of its shoulder, above the pole, in the world.
+        self.shoulder = torch.tensor([*cfg.pole, cfg.pole_height + 0.333], dtype=torch.float64)
+        self.reach = 0.8
+        lower = torch.tensor([cfg.pole[0] - self.reach, cfg.pole[1] - self.reach, cfg.pole_height + 0.05])
+        upper = torch.tensor([cfg.pole[0] + self.reach, cfg.pole[1] + self.reach, self.shoulder[2] + self.reach])
+        world = torch.tensor(cfg.world_size, dtype=torch.float64)
+        self._lower = lower.double().clamp(min=0.0)
+        self._upper = torch.minimum(upper.double(), world)
+        self._boxes = torch.tensor([[p.box_min, p.box_max] for p in self.scene.plants], dtype=torch.float64)
         B = num_envs
         self.pose = torch.zeros(B, 6, dtype=torch.float64)
         self.clock = torch.zeros(B, 1, dtype=torch.float64)
@@ -339,6 +349,18 @@ class ArmEnv(EnvBase):
         )
         out.set_non_tensor("belief", self.belief)
         return out
+
+    def move_allowed(self, position: torch.Tensor, env_index: torch.Tensor | None = None) -> torch.Tensor:
+        """Whether camera positions ``(K, 3)`` are plausible targets: within the arm's reach,
+        in the workspace box, outside every plant box (the same scene in every env, so
+        ``env_index`` is accepted and unused). Whether the arm gets there is the inverse
+        kinematics' decision when the move is made."""
+        position = position.to(torch.float64)
+        inside = ((position >= self._lower) & (position <= self._upper)).all(-1)
+        near = (position - self.shoulder).norm(dim=-1) <= self.reach
+        boxes = self._boxes
+        in_box = ((position[:, None] >= boxes[None, :, 0]) & (position[:, None] <= boxes[None, :, 1])).all(-1)
+        return inside & near & ~in_box.any(-1)
 
     def found_cells(self, name: str) -> torch.Tensor:
         """As :meth:`vpp.envs.P3DEnv.found_cells`: the true cells of ``name`` the belief holds."""
