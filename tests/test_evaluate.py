@@ -89,8 +89,14 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
 
 def test_vpp_eval_runs_in_the_robot_arm_env(tmp_path):
     arm = ["env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "episodes=1", "steps=3"]
-    summary = run(_cfg("policy=random", *arm), tmp_path)
-    assert 0.0 <= summary["policies"]["random"]["occupied_coverage"] <= 1.0
-    assert (tmp_path / "trajectory.png").stat().st_size > 5_000
+    summary = run(_cfg("policy=[random,rvp]", *arm), tmp_path)
+    random = summary["policies"]["random"]
+    assert 0.0 <= random["occupied_coverage"] <= 1.0
+    for key in ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys", "sim_time"):
+        assert key in random and key in summary["policies"]["rvp"]  # the fruit metrics, per step
+    header = (tmp_path / "steps.csv").read_text().splitlines()[0]
+    assert header.endswith("sim_time,fruit_covered_volume,fruit_roi_percentage,fruit_true_roi_keys")
+    for png in ("trajectory.png", "fruits.png"):
+        assert (tmp_path / png).stat().st_size > 5_000
     with pytest.raises(ValueError, match="needs a P3D env"):
         run(_cfg("policy=perimeter", *arm), tmp_path / "perimeter")

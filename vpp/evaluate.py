@@ -13,7 +13,9 @@ episodes. The run directory gets ``steps.csv`` (every step of every episode),
 with their 95 % half-widths ``*_ci``, ``roi_auc``, collisions, path length, decision
 time), ``results.md`` (the table), ``coverage.png`` (coverage vs step with bands, the
 paper's Fig. 6), ``trajectory.png`` (the first policy's first episode, Fig. 7a) and
-``observation_map.png`` (its last observation map, Fig. 4).
+``observation_map.png`` (its last observation map, Fig. 4). In the arm env (``env=arm``)
+the fruit metrics are recorded every step too, and ``fruits.png`` draws them against
+simulated time (the paper's Fig. 7b-d).
 
 With ``plants`` a list (the paper's Table I: the same policy on 2, 4, 6 and 8 plants), each
 plant count is evaluated in ``plants_<n>/`` as above, and ``generalisation.md`` and
@@ -38,7 +40,7 @@ from vpp.agents.baselines import BASELINES, make_policy
 from vpp.evaluation.runner import run_episodes, write_results
 from vpp.train import env_from_config, qnet_from_config
 from vpp.transforms import ObservationMap
-from vpp.viz import plot_coverage_curves, plot_observation_map, plot_trajectory
+from vpp.viz import plot_coverage_curves, plot_fruit_curves, plot_observation_map, plot_trajectory
 
 
 def _env(cfg: DictConfig):
@@ -96,6 +98,10 @@ def _policies(cfg: DictConfig) -> list[str]:
     return names
 
 
+def _is_arm(cfg: DictConfig) -> bool:
+    return cfg.env.get("type", "p3d") == "arm"
+
+
 def _instances(cfg: DictConfig, name: str):
     """``(label, env, policy)`` for one policy name: one per epsilon for ``learned``; each
     on a fresh env from the seed (so on the same episodes)."""
@@ -124,7 +130,9 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
     results, first_env = {}, None
     for name in tqdm(names, desc="policies", disable=len(names) == 1):
         for label, env, policy in _instances(cfg, name):
-            results[label] = run_episodes(env, policy, int(cfg.steps), progress=bool(cfg.progress), label=label)
+            results[label] = run_episodes(
+                env, policy, int(cfg.steps), progress=bool(cfg.progress), label=label, fruits=_is_arm(cfg)
+            )
             if first_env is None:
                 first_env = env
     meta = {
@@ -138,6 +146,12 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
     summary = write_results(out_dir, results, meta)
     curves = {name: {k: r[k] for k in ("roi_observable", "occupied_observable")} for name, r in results.items()}
     plot_coverage_curves(curves, out_dir / "coverage.png", title=f"{cfg.episodes} episodes of {cfg.steps} steps")
+    if _is_arm(cfg):  # the paper's Fig. 7b-d: fruit metrics against simulated time
+        fruit_curves = {
+            name: {k: v for k, v in r.items() if k == "sim_time" or k.startswith("fruit_")}
+            for name, r in results.items()
+        }
+        plot_fruit_curves(fruit_curves, out_dir / "fruits.png", title=f"{cfg.episodes} trials, arm env")
     first = next(iter(results))
     base = first_env.base_env
     scene = base.episode_scene(0).scene if hasattr(base, "episode_scene") else base.scene  # the arm env: one scene

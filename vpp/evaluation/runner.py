@@ -22,6 +22,7 @@ from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
 from vpp.envs.p3d import COVERAGE_KEYS
+from vpp.evaluation.fruits import fruit_metrics
 from vpp.evaluation.metrics import area_under_curve, mean_ci
 
 __all__ = ["run_episodes", "summarise", "write_results"]
@@ -41,12 +42,20 @@ class _Timed:
 
 
 def run_episodes(
-    env: EnvBase, policy: Callable, steps: int, progress: bool = False, label: str = "episodes"
+    env: EnvBase,
+    policy: Callable,
+    steps: int,
+    progress: bool = False,
+    label: str = "episodes",
+    fruits: bool = False,
 ) -> dict[str, torch.Tensor]:
     """One episode of ``steps`` steps per environment of ``env`` under ``policy``.
 
     The episodes run side by side (one per environment), so ``progress`` shows a bar over
-    their steps, with the mean ROI coverage so far.
+    their steps, with the mean ROI coverage so far. With ``fruits``, the fruit metrics of
+    :func:`~vpp.evaluation.fruits.fruit_metrics` are recorded after every step too
+    (``fruit_covered_volume``, ``fruit_roi_percentage``, ``fruit_true_roi_keys``); an env
+    that reports ``sim_time`` (the arm env) gets it recorded as well.
 
     Returns ``(episodes, steps)`` tensors: each coverage key, ``new_free``, ``collision``,
     ``path_length`` (cumulative metres), ``decision_ms`` (per env, per step), and
@@ -55,9 +64,23 @@ def run_episodes(
     timed = _Timed(policy)
     bar = tqdm(total=steps, desc=f"{label} ({env.batch_size[0]} side by side)", unit="step", disable=not progress)
 
-    def advance(_env, td: TensorDictBase) -> None:
+    fruit_steps: list[list[dict[str, float]]] = []
+    base = getattr(env, "base_env", env)
+
+    def record_fruits() -> None:
+        found = base.found_cells("roi")
+        fruit_steps.append(
+            [
+                fruit_metrics(found[b], base.geometry, _scene_of(base, b).fruits, _truth_of(base, b))
+                for b in range(found.shape[0])
+            ]
+        )
+
+    def advance(_env, td: TensorDictBase) -> None:  # TorchRL calls it after every step but the last
         bar.update(1)
         bar.set_postfix(roi_cov=f"{float(td['next', 'coverage', 'roi_observable'].mean()):.2f}")
+        if fruits:
+            record_fruits()
 
     try:
         with torch.no_grad():
@@ -65,6 +88,9 @@ def run_episodes(
             td = env.rollout(
                 steps, policy=timed, callback=advance, tensordict=first, break_when_any_done=False, auto_reset=False
             )
+        bar.update(1)
+        if fruits:
+            record_fruits()  # the state after the last step
     finally:
         bar.close()
     nxt = td["next"]
@@ -78,12 +104,27 @@ def run_episodes(
     per_step = torch.tensor(timed.seconds, dtype=torch.float64) * 1e3 / env.batch_size[0]
     out["decision_ms"] = per_step[: pose.shape[1]].expand(pose.shape[0], -1).clone()
     out["pose"] = pose
+    if "sim_time" in nxt.keys():  # noqa: SIM118 (a TensorDict has no `in`)
+        out["sim_time"] = nxt["sim_time"].squeeze(-1).cpu().double()
+    for key in ("covered_volume", "roi_percentage", "true_roi_keys"):
+        if fruit_steps:
+            per_step = [[step[b][key] for b in range(len(step))] for step in fruit_steps]
+            out[f"fruit_{key}"] = torch.tensor(per_step, dtype=torch.float64).T[:, : pose.shape[1]]
     # After a termination the env is done; hold the last values (no auto-reset here).
     done = nxt["done"].squeeze(-1).cpu()
     ended = (torch.cumsum(done.long(), dim=1) - done.long()) > 0
     for key in COVERAGE_KEYS:
         out[key] = torch.where(ended, out[key].cummax(dim=1).values, out[key])
     return out
+
+
+def _scene_of(base, b: int):
+    """The scene of environment ``b``: the P3D env's episode scene, or the arm env's one scene."""
+    return base.episode_scene(b).scene if hasattr(base, "episode_scene") else base.scene
+
+
+def _truth_of(base, b: int) -> torch.Tensor:
+    return _scene_of(base, b).ground_truth.labels.reshape(-1)
 
 
 def summarise(records: Mapping[str, torch.Tensor]) -> dict[str, float]:
@@ -95,6 +136,9 @@ def summarise(records: Mapping[str, torch.Tensor]) -> dict[str, float]:
         mean, half = mean_ci(area_under_curve(records[key]))
         summary[f"{name}_auc"], summary[f"{name}_auc_ci"] = mean, half
         summary[f"{name}_coverage_all"] = mean_ci(records[key.removesuffix("_observable")][:, -1])[0]
+    for key in ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys", "sim_time"):
+        if key in records:
+            summary[key], summary[f"{key}_ci"] = mean_ci(records[key][:, -1])
     summary["collisions"] = mean_ci(records["collision"].sum(1).double())[0]
     summary["path_length_m"] = mean_ci(records["path_length"][:, -1])[0]
     summary["free_cells"] = mean_ci(records["new_free"].sum(1).double())[0]
@@ -109,6 +153,8 @@ def write_results(out_dir: str | Path, results: Mapping[str, Mapping[str, torch.
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     columns = [*COVERAGE_KEYS, "new_free", "collision", "path_length", "decision_ms"]
+    optional = ("sim_time", "fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys")
+    columns += [k for k in optional if all(k in r for r in results.values())]
     with open(out_dir / "steps.csv", "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["policy", "episode", "step", *columns])

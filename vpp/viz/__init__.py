@@ -9,7 +9,7 @@ from vpp.viz.episode import (
     plot_observation_map,
     plot_trajectory,
 )
-from vpp.viz.training import plot_coverage_curves
+from vpp.viz.training import plot_coverage_curves, plot_fruit_curves
 from vpp.viz.views import FOUND_COLOURS, LABEL_COLOURS, found_view, plot_demo, top_view
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "panorama_columns",
     "plot_coverage_curves",
     "plot_demo",
+    "plot_fruit_curves",
     "plot_observation_map",
     "plot_trajectory",
     "top_view",
