@@ -79,3 +79,16 @@ def test_bad_planner_options_are_refused():
         RoiSamplingPlanner(env, view_distance=(0.5, 0.1))
     with pytest.raises(ValueError, match="at least one candidate"):
         RoiSamplingPlanner(env, roi_candidates=0, frontier_candidates=0, random_candidates=0)
+
+
+def test_a_refused_move_is_not_tried_again_from_the_same_pose():
+    env, td = _env(seed=4)
+    base = env.base_env
+    names = base.actions.names
+    goal = base.actions.apply(base.pose, torch.tensor([names.index("up")]))  # one step up
+    planner = RoiSamplingPlanner(base, seed=0)
+    planner.goal[0], planner.has_goal[0], planner.budget[0] = goal[0].cpu(), True, 20
+    td["is_init"][:] = False
+    assert planner(td)["action"].item() == names.index("up")
+    td["collision"][:] = True  # the env refused it (an arm's inverse kinematics can), the pose stayed
+    assert planner(td)["action"].item() != names.index("up")

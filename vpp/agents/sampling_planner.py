@@ -98,6 +98,8 @@ class RoiSamplingPlanner(EnvPolicy):
         self.goal = torch.zeros(B, 6, dtype=torch.float64)
         self.has_goal = torch.zeros(B, dtype=torch.bool)
         self.budget = torch.zeros(B, dtype=torch.long)  # steps left for the current walk
+        self.refused = torch.zeros(B, self.num_actions, dtype=torch.bool)  # refused from the current pose
+        self.last_action: torch.Tensor | None = None
         self.planning_ms: list[float] = []
 
     # ------------------------------------------------------------------ walking
@@ -120,6 +122,7 @@ class RoiSamplingPlanner(EnvPolicy):
             env.actions.is_move(torch.arange(A).repeat(rows.numel()))
             & ~env.move_allowed(candidates[:, :3].to(env.device, env.pose.dtype), env_of.to(env.device)).cpu()
         )
+        blocked |= self.refused[rows].reshape(-1)
         after = self._distance(candidates, goal.repeat_interleave(A, 0))
         after = torch.where(blocked, torch.full_like(after, math.inf), after).reshape(-1, A)
         best = after.argmin(dim=-1)
@@ -207,9 +210,17 @@ class RoiSamplingPlanner(EnvPolicy):
 
     # ------------------------------------------------------------------ acting
     def act(self, tensordict: TensorDictBase) -> torch.Tensor:
+        B = self.env.batch_size[0]
+        # An action the env refused from this pose (the arm's inverse kinematics can refuse
+        # what move_allowed lets through) is not tried again until the pose changes.
+        collided = tensordict.get("collision", None)
+        if collided is not None and self.last_action is not None:
+            hit = collided.reshape(-1).cpu().bool()
+            self.refused[~hit] = False
+            self.refused[hit, self.last_action[hit]] = True
         for b in self.started(tensordict):
             self.has_goal[b] = False
-        B = self.env.batch_size[0]
+            self.refused[b] = False
         self.has_goal &= self.budget > 0
         if not bool(self.has_goal.all()):
             self.plan(torch.nonzero(~self.has_goal).reshape(-1).tolist())
@@ -224,4 +235,5 @@ class RoiSamplingPlanner(EnvPolicy):
             turn = torch.randint(self.num_actions, (stalled.numel(),), generator=self.generator)
             best[stalled] = torch.where(moved >= 0.25, again, turn)
         self.budget -= 1
+        self.last_action = best.clone()
         return best
