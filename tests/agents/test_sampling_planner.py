@@ -85,10 +85,13 @@ def test_a_refused_move_is_not_tried_again_from_the_same_pose():
     env, td = _env(seed=4)
     base = env.base_env
     names = base.actions.names
-    goal = base.actions.apply(base.pose, torch.tensor([names.index("up")]))  # one step up
+    move = next(  # a move the env allows from here
+        a for a in range(6) if bool(base.move_allowed(base.actions.apply(base.pose, torch.tensor([a]))[:, :3])[0])
+    )
+    goal = base.actions.apply(base.pose, torch.tensor([move]))  # one step away
     planner = RoiSamplingPlanner(base, seed=0)
     planner.goal[0], planner.has_goal[0], planner.budget[0] = goal[0].cpu(), True, 20
     td["is_init"][:] = False
-    assert planner(td)["action"].item() == names.index("up")
+    assert planner(td)["action"].item() == move, names[move]
     td["collision"][:] = True  # the env refused it (an arm's inverse kinematics can), the pose stayed
-    assert planner(td)["action"].item() != names.index("up")
+    assert planner(td)["action"].item() != move
