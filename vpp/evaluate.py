@@ -151,7 +151,9 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
             name: {k: v for k, v in r.items() if k == "sim_time" or k.startswith("fruit_")}
             for name, r in results.items()
         }
-        plot_fruit_curves(fruit_curves, out_dir / "fruits.png", title=f"{cfg.episodes} trials, arm env")
+        budget = float(cfg.env.arm.time_budget)
+        title = f"{cfg.episodes} trials of {budget:g} s, arm env"
+        plot_fruit_curves(fruit_curves, out_dir / "fruits.png", title=title, time_limit=budget)
     first = next(iter(results))
     base = first_env.base_env
     scene = base.episode_scene(0).scene if hasattr(base, "episode_scene") else base.scene  # the arm env: one scene

@@ -156,3 +156,20 @@ def test_the_sampling_planner_acts_in_the_arm_env():
     td = env.rollout(6, policy=planner, break_when_any_done=False)
     assert ((td["action"] >= 0) & (td["action"] < 10)).all() and planner.planning_ms
     env.close()
+
+
+def test_the_runner_holds_the_clock_and_fruit_metrics_after_the_time_budget():
+    from vpp.agents import make_policy
+    from vpp.evaluation import run_episodes
+
+    env = vpp.make_arm_env(num_envs=2, arm={"resolution": 0.04, "image": [16, 12], "time_budget": 0.5})
+    records = run_episodes(env, make_policy("random", env, seed=1), 40, fruits=True)
+    clock = records["sim_time"]
+    assert clock.shape == records["fruit_roi_percentage"].shape == (2, 40)
+    for b in range(2):
+        over = torch.nonzero(clock[b] >= 0.5).reshape(-1)
+        assert over.numel(), "the budget should run out within 40 random moves"
+        first = int(over[0])
+        assert (clock[b, first:] == clock[b, first]).all()  # held from the episode's last step
+        assert (records["fruit_covered_volume"][b, first:] == records["fruit_covered_volume"][b, first]).all()
+    env.close()

@@ -115,6 +115,13 @@ def run_episodes(
     ended = (torch.cumsum(done.long(), dim=1) - done.long()) > 0
     for key in COVERAGE_KEYS:
         out[key] = torch.where(ended, out[key].cummax(dim=1).values, out[key])
+    # The clock and the fruit metrics hold their values from the episode's last step (the
+    # arm env's time budget ends an episode while the others play on).
+    last = torch.where(done.any(dim=1), done.long().argmax(dim=1), done.shape[1] - 1)
+    for key in ("sim_time", "fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys"):
+        if key in out:
+            held = out[key].gather(1, last[:, None]).expand_as(out[key])
+            out[key] = torch.where(ended, held, out[key])
     return out
 
 

@@ -65,7 +65,10 @@ _FRUIT_PANELS = (
 
 
 def plot_fruit_curves(
-    curves: Mapping[str, Mapping[str, torch.Tensor]], path: str | Path | None = None, title: str | None = None
+    curves: Mapping[str, Mapping[str, torch.Tensor]],
+    path: str | Path | None = None,
+    title: str | None = None,
+    time_limit: float | None = None,
 ) -> Figure:
     """The paper's Fig. 7b-d: fruit metrics against simulated time, mean over trials with a
     95 % band, per policy.
@@ -74,12 +77,12 @@ def plot_fruit_curves(
         curves: per policy, ``sim_time`` and the ``fruit_*`` tensors ``(trials, steps)``
             (:func:`vpp.evaluation.run_episodes` with ``fruits=True`` in the arm env).
             Each trial is read as a step function of its own clock and sampled on a
-            common time grid.
+            common time grid (up to ``time_limit`` seconds, default the longest clock).
     """
     fig = Figure(figsize=(13, 4))
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(_FRUIT_PANELS))
-    end = max(float(c["sim_time"].max()) for c in curves.values())
+    end = max(float(c["sim_time"].max()) for c in curves.values()) if time_limit is None else float(time_limit)
     grid = torch.linspace(0.0, max(end, 1e-6), 200, dtype=torch.float64)
     for ax, (key, label) in zip(axes, _FRUIT_PANELS, strict=True):
         for name, by_key in curves.items():
