@@ -173,3 +173,14 @@ def test_the_runner_holds_the_clock_and_fruit_metrics_after_the_time_budget():
         assert (clock[b, first:] == clock[b, first]).all()  # held from the episode's last step
         assert (records["fruit_covered_volume"][b, first:] == records["fruit_covered_volume"][b, first]).all()
     env.close()
+
+
+def test_a_loaded_plant_stands_among_the_procedural_ones(vg07_6):
+    from vpp.scene.templates import load_vg07_6
+
+    plant = load_vg07_6(vg07_6, resolution=0.02)
+    config = ArmConfig(resolution=0.02, image=(16, 12), plants=(plant, "default"), fruit_plants=2)
+    scene = config.scene()
+    assert [p.name for p in scene.plants][::2] == [plant.name, plant.name]  # sources in turn
+    assert sum(f.plant in (0, 2) for f in scene.fruits) == 2 * len(plant.fruits)  # it keeps its own fruits
+    assert not any(f.plant == 3 for f in scene.fruits)  # beyond fruit_plants: a procedural plant without

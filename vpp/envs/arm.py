@@ -31,6 +31,7 @@ torch.Size([1, 2, 1])
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -45,8 +46,9 @@ from torchrl.envs import EnvBase
 from vpp.envs.actions import ActionSet
 from vpp.envs.arm_sim import ArmSim
 from vpp.envs.p3d import COVERAGE_KEYS
-from vpp.scene.layout import Scene, place_plants
+from vpp.scene.layout import PlantSource, Scene, place_plants
 from vpp.scene.plants import PlantParams, cached_plant
+from vpp.scene.templates import PlantTemplate
 from vpp.sensor.camera import PinholeCamera, rotation_from_ypr
 from vpp.sensor.depth_camera import integrate_points
 from vpp.world.belief import BeliefMap
@@ -76,6 +78,11 @@ class ArmConfig:
             (an edge pixel's point can land beside the fruit: a false ROI cell).
         sensing: ``"raycast"`` (exact depth, colours of the bodies hit) or ``"render"``
             (``getCameraImage``; see :meth:`~vpp.envs.arm_sim.ArmSim.render`).
+        plants: the plant sources, in turn (as :class:`~vpp.scene.SceneConfig`'s: preset
+            names, :class:`~vpp.scene.plants.PlantParams`, or loaded
+            :class:`~vpp.scene.templates.PlantTemplate` such as VG07_6 at the world's
+            resolution). A procedural plant gets ``fruits_per_plant`` fruits or none; a
+            loaded one keeps its own.
         start_distance, start_height, start_pitch_deg: the camera's start, from the
             pole's axis and above the arm's base, looking outward between two plants and
             a little down (the arm reaches a level view that close to its base badly).
@@ -100,7 +107,7 @@ class ArmConfig:
     start_distance: float = 0.5
     start_height: float = 0.45
     start_pitch_deg: float = 17.0
-    plants: tuple[str, ...] = field(default=("default",))
+    plants: tuple[PlantSource, ...] = field(default=("default",))
 
     def __post_init__(self) -> None:
         if self.roi_detection not in ("color", "segmentation"):
@@ -128,9 +135,14 @@ class ArmConfig:
         """The four plants around the pole (the fruit-bearing ones first)."""
         placements = []
         for k, (dx, dy) in enumerate(self.plant_offsets):
-            fruits = self.fruits_per_plant if k < self.fruit_plants else 0
-            params = PlantParams.preset(self.plants[k % len(self.plants)], num_fruits=fruits)
-            template = cached_plant(params, self.plant_seed + k, self.resolution)
+            source = self.plants[k % len(self.plants)]
+            if isinstance(source, PlantTemplate):
+                template = source  # place_plants checks its resolution
+            else:
+                fruits = self.fruits_per_plant if k < self.fruit_plants else 0
+                params = PlantParams.preset(source) if isinstance(source, str) else source
+                params = dataclasses.replace(params, num_fruits=fruits)
+                template = cached_plant(params, self.plant_seed + k, self.resolution)
             placements.append((template, (self.pole[0] + dx, self.pole[1] + dy)))
         return place_plants(self.world_size, self.resolution, placements, seed=self.plant_seed)
 
