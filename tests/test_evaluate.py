@@ -100,3 +100,8 @@ def test_vpp_eval_runs_in_the_robot_arm_env(tmp_path):
         assert (tmp_path / png).stat().st_size > 5_000
     with pytest.raises(ValueError, match="needs a P3D env"):
         run(_cfg("policy=perimeter", *arm), tmp_path / "perimeter")
+    from vpp.evaluation.report import results_page
+
+    page = results_page(tmp_path, out=tmp_path / "site" / "results.md", arm=tmp_path).read_text()
+    assert "## The robot-arm experiment" in page and "| rvp |" in page
+    assert (tmp_path / "site" / "images" / "results" / "fruits.png").is_file()

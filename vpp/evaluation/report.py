@@ -6,7 +6,7 @@ records it in ``meta.command``) and beside the paper's figures; the run's covera
 is copied next to the page. Regenerate after a new evaluation:
 
     python -m vpp.evaluation.report outputs/eval/<run> [--study outputs/eval/<study run>] \\
-        [--training outputs/train/<run>] --out docs/results.md
+        [--training outputs/train/<run>] [--arm outputs/eval/<arm run>] --out docs/results.md
 
 >>> import json, tempfile, pathlib
 >>> run = pathlib.Path(tempfile.mkdtemp())
@@ -130,14 +130,46 @@ def _training(run_dir: Path) -> list[str]:
     return [f"`{_command(run_dir, 'vpp-train')}`", "", *[f"- {k}: {v}" for k, v in rows.items() if v is not None]]
 
 
+def _arm(summary: dict) -> list[str]:
+    meta = summary["meta"]
+    lines = [
+        f"`{meta.get('command', 'vpp-eval env=arm')}`",
+        "",
+        f"{meta['episodes']} trials; fruit metrics at the end of each trial (its time budget or "
+        f"{meta['steps']} steps), mean ± 95 % CI. The paper reports these as curves only (its Fig. 7b-d): "
+        "the learned policy finds more fruit volume sooner than the sampling planner.",
+        "",
+        "| policy | covered fruit volume | fruits found (0.20 m) | true ROI cells | simulated time (s) | collisions |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, s in summary["policies"].items():
+        cells = [
+            f"{s[k]:.3f} ± {s[k + '_ci']:.3f}" if k != "fruit_true_roi_keys" else f"{s[k]:.0f} ± {s[k + '_ci']:.0f}"
+            for k in ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys")
+        ]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {s['sim_time']:.0f} | {s['collisions']:.0f} |")
+    return lines
+
+
+def _copy_plot(source: Path, out: Path, name: str) -> str | None:
+    """Copy a run's plot to ``images/results/<name>`` beside the page; its link, or None."""
+    if not source.is_file():
+        return None
+    images = out.parent / "images" / "results"
+    images.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(source, images / name)
+    return f"images/results/{name}"
+
+
 def results_page(
     comparison: str | Path,
     study: str | Path | None = None,
     training: str | Path | None = None,
     out: str | Path = "docs/results.md",
+    arm: str | Path | None = None,
 ) -> Path:
-    """Write the Results page from a comparison run (and a generalisation study, and the
-    training run of the learned policy); copies the comparison's ``coverage.png`` beside it.
+    """Write the Results page from a comparison run (and a generalisation study, the
+    training run of the learned policy, and an arm-env run); copies their plots beside it.
 
     Raises:
         ValueError: naming the file, when a run directory lacks its results.
@@ -156,15 +188,22 @@ def results_page(
     if training is not None:
         lines += ["## The learned policy's training run", "", *_training(Path(training)), ""]
     lines += ["## Policies on the same episodes (the paper's Fig. 6)", "", *_comparison(summary), ""]
-    plot = comparison / "coverage.png"
-    if plot.is_file():
-        images = out.parent / "images" / "results"
-        images.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(plot, images / "coverage.png")
-        lines += ["![Coverage against step for every policy, with 95 % bands](images/results/coverage.png)", ""]
+    link = _copy_plot(comparison / "coverage.png", out, "coverage.png")
+    if link:
+        lines += [f"![Coverage against step for every policy, with 95 % bands]({link})", ""]
     if study is not None:
         lines += ["## Generalisation to other plant counts (the paper's Table I)", ""]
         lines += [*_generalisation(_read(Path(study) / "generalisation.json")), ""]
+    if arm is not None:
+        lines += [
+            "## The robot-arm experiment (the paper's Fig. 7b-d)",
+            "",
+            *_arm(_read(Path(arm) / "summary.json")),
+            "",
+        ]
+        link = _copy_plot(Path(arm) / "fruits.png", out, "fruits.png")
+        if link:
+            lines += [f"![Fruit metrics against simulated time, mean over trials with 95 % bands]({link})", ""]
     out.write_text("\n".join(lines))
     return out
 
@@ -174,9 +213,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("comparison", help="a vpp-eval run directory (summary.json, coverage.png)")
     parser.add_argument("--study", help="a vpp-eval plants=[...] run directory (generalisation.json)")
     parser.add_argument("--training", help="the vpp-train run directory of the learned policy (summary.json)")
+    parser.add_argument("--arm", help="a vpp-eval env=arm run directory (summary.json, fruits.png)")
     parser.add_argument("--out", default="docs/results.md")
     args = parser.parse_args(argv)
-    print(results_page(args.comparison, args.study, args.training, args.out))
+    print(results_page(args.comparison, args.study, args.training, args.out, args.arm))
 
 
 if __name__ == "__main__":
