@@ -14,6 +14,7 @@ nav:
       - Networks and learning: concepts/learning.md
       - Evaluation: concepts/evaluation.md
       - The robot-arm environment: concepts/arm.md
+  - Results: results.md
   - Architecture: architecture.md
   - Performance: performance.md
 markdown_extensions:

@@ -46,7 +46,10 @@ def _read(path: Path) -> dict:
 
 
 def _paper(label: str) -> str:
-    key = "learned" if label.startswith("learned") else label
+    # the paper evaluated its learned policy with epsilon 0.15: only that row compares
+    if label.startswith("learned"):
+        label = "learned" if label == "learned (eps 0.15)" else "-"
+    key = label
     if key not in PAPER_COMPARISON:
         return "-"
     roi, occupied = PAPER_COMPARISON[key]
@@ -106,6 +109,20 @@ def _command(run_dir: Path, program: str) -> str:
     return " ".join([program, *(shlex.quote(item) for item in items)])
 
 
+def _budget(run_dir: Path) -> int | None:
+    """``train.total_frames`` of a Hydra training run, from its saved config."""
+    config = run_dir / ".hydra" / "config.yaml"
+    if not config.is_file():
+        return None
+    in_train = False
+    for line in config.read_text().splitlines():  # plain reading: no Hydra below the entry points
+        if line and not line.startswith(" "):
+            in_train = line.startswith("train:")
+        elif in_train and line.strip().startswith("total_frames:"):
+            return int(line.split(":", 1)[1])
+    return None
+
+
 def _training(run_dir: Path) -> list[str]:
     """Frames, episodes, wall time and rate of a training run: from its ``summary.json``
     when it finished, else from its last checkpoint and its logged frames per second."""
@@ -121,8 +138,13 @@ def _training(run_dir: Path) -> list[str]:
         fps_log = run_dir / "train" / "scalars" / "fps.csv"
         if fps_log.is_file() and fps_log.read_text().strip():
             facts["fps"] = float(fps_log.read_text().strip().splitlines()[-1].split(",")[-1])
+    finished = (run_dir / "summary.json").is_file()
+    budget = _budget(run_dir)
+    frames = facts.get("frames")
+    if not finished and budget:
+        frames = f"{frames} (stopped there: the run's budget was {budget}; evaluated from its last checkpoint)"
     rows = {
-        "frames (environment steps)": facts.get("frames"),
+        "frames (environment steps)": frames,
         "episodes": facts.get("episodes"),
         "wall time (h)": round(facts["wall_s"] / 3600, 2) if facts.get("wall_s") else None,
         "frames per second (collection and learning)": round(facts["fps"], 1) if facts.get("fps") else None,
