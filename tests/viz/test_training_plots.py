@@ -1,4 +1,4 @@
-"""Fig. 7b-d: fruit metrics against simulated time, each trial a step function of its clock."""
+"""Fig. 7b-d: fruit metrics against simulated time (each trial a step function of its clock) and steps."""
 
 from __future__ import annotations
 
@@ -22,4 +22,8 @@ def test_trials_are_sampled_as_step_functions_of_their_own_clock(tmp_path):
     assert abs(at(1.5) - 0.1) < 1e-6  # trial 0 at 0.2, trial 1 not started: the mean
     assert abs(at(2.5) - (0.4 + 0.1) / 2) < 1e-6
     assert abs(float(y[-1]) - 0.55) < 1e-6
+    # the bottom row: against steps, the plain mean per step
+    steps, by_step = (np.asarray(v) for v in fig.axes[3].lines[0].get_data())
+    assert steps.tolist() == [1, 2, 3] and np.allclose(by_step, [0.15, 0.35, 0.55])
+    assert fig.axes[3].get_xlabel() == "step"
     assert (tmp_path / "fruits.png").stat().st_size > 5_000

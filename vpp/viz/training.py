@@ -64,40 +64,48 @@ _FRUIT_PANELS = (
 )
 
 
+def _mean_band(ax, x: torch.Tensor, sampled: torch.Tensor, name: str) -> None:
+    mean = sampled.mean(0)
+    half = 1.96 * sampled.std(0, unbiased=sampled.shape[0] > 1) / max(1, sampled.shape[0]) ** 0.5
+    ax.plot(x, mean, label=f"{name} ({float(mean[-1]):.2f})")
+    ax.fill_between(x, mean - half, mean + half, alpha=0.2)
+
+
 def plot_fruit_curves(
     curves: Mapping[str, Mapping[str, torch.Tensor]],
     path: str | Path | None = None,
     title: str | None = None,
     time_limit: float | None = None,
 ) -> Figure:
-    """The paper's Fig. 7b-d: fruit metrics against simulated time, mean over trials with a
-    95 % band, per policy.
+    """The paper's Fig. 7b-d: fruit metrics against simulated time (top row) and against
+    steps (bottom row), mean over trials with a 95 % band, per policy.
 
     Args:
         curves: per policy, ``sim_time`` and the ``fruit_*`` tensors ``(trials, steps)``
             (:func:`vpp.evaluation.run_episodes` with ``fruits=True`` in the arm env).
-            Each trial is read as a step function of its own clock and sampled on a
-            common time grid (up to ``time_limit`` seconds, default the longest clock).
+            Against time, each trial is read as a step function of its own clock and
+            sampled on a common grid (up to ``time_limit`` seconds, default the longest
+            clock).
     """
-    fig = Figure(figsize=(13, 4))
+    fig = Figure(figsize=(13, 7.5))
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, len(_FRUIT_PANELS))
+    axes = fig.subplots(2, len(_FRUIT_PANELS))
     end = max(float(c["sim_time"].max()) for c in curves.values()) if time_limit is None else float(time_limit)
     grid = torch.linspace(0.0, max(end, 1e-6), 200, dtype=torch.float64)
-    for ax, (key, label) in zip(axes, _FRUIT_PANELS, strict=True):
+    for column, (key, label) in enumerate(_FRUIT_PANELS):
+        by_time, by_step = axes[0, column], axes[1, column]
         for name, by_key in curves.items():
             clock, values = by_key["sim_time"].to(torch.float64), by_key[key].to(torch.float64)
             # the value of the last step taken by each grid time (0 before the first)
             index = torch.searchsorted(clock.contiguous(), grid.expand(clock.shape[0], -1).contiguous(), right=True) - 1
             sampled = torch.where(index >= 0, values.gather(1, index.clamp(min=0)), torch.zeros_like(grid))
-            mean = sampled.mean(0)
-            half = 1.96 * sampled.std(0, unbiased=sampled.shape[0] > 1) / max(1, sampled.shape[0]) ** 0.5
-            ax.plot(grid, mean, label=f"{name} ({float(mean[-1]):.2f})")
-            ax.fill_between(grid, mean - half, mean + half, alpha=0.2)
-        ax.set_xlabel("simulated time (s)")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        ax.legend(loc="lower right")
+            _mean_band(by_time, grid, sampled, name)
+            _mean_band(by_step, torch.arange(1, values.shape[1] + 1), values, name)
+        for ax, xlabel in ((by_time, "simulated time (s)"), (by_step, "step")):
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            ax.legend(loc="lower right")
     if title:
         fig.suptitle(title)
     fig.tight_layout()
