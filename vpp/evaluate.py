@@ -15,7 +15,7 @@ time), ``results.md`` (the table), ``coverage.png`` (coverage vs step with bands
 paper's Fig. 6), ``trajectory.png`` (the first policy's first episode, Fig. 7a) and
 ``observation_map.png`` (its last observation map, Fig. 4). In the arm env (``env=arm``)
 the fruit metrics are recorded every step too, and ``fruits.png`` draws them against
-simulated time (the paper's Fig. 7b-d).
+simulated time and against steps (the paper's Fig. 7b-d).
 
 With ``plants`` a list (the paper's Table I: the same policy on 2, 4, 6 and 8 plants), each
 plant count is evaluated in ``plants_<n>/`` as above, and ``generalisation.md`` and
