@@ -18,11 +18,14 @@ torch.Size([1])
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import torch
 
 from vpp.envs.p3d import P3DEnv
 from vpp.sensor.camera import PinholeCamera, rotation_from_ypr, world_rays
 from vpp.world.belief import BeliefMap
+from vpp.world.grid import GridGeometry
 from vpp.world.labels import Label
 
 __all__ = ["ViewGain", "has_face_neighbour"]
@@ -74,13 +77,7 @@ class ViewGain:
         roi = self.env.found_cells("roi")
         env, column = torch.nonzero(roi >= 0, as_tuple=True)
         cells = geo.unflat_index(roi[env, column])
-        keys = []
-        for axis in range(3):
-            for step in (-1, 1):
-                shifted = cells.clone()
-                shifted[:, axis] += step
-                inside = geo.contains_cell(shifted)
-                keys.append(env[inside] * geo.num_cells + geo.flat_index(shifted[inside]))
+        keys = [env[inside] * geo.num_cells + flat[inside] for inside, flat in face_neighbours(geo, cells)]
         return torch.unique(torch.cat(keys))
 
     def _score(self, poses: torch.Tensor, env_of: torch.Tensor, near_roi_keys: torch.Tensor) -> torch.Tensor:
@@ -111,13 +108,18 @@ def has_face_neighbour(belief: BeliefMap, env: torch.Tensor, cells: torch.Tensor
 
     Neighbours outside the grid do not count.
     """
-    geo = belief.geometry
     found = torch.zeros(cells.shape[0], dtype=torch.bool, device=cells.device)
+    for inside, flat in face_neighbours(belief.geometry, cells):
+        found |= inside & (belief.labels_of(env, flat) == label)
+    return found
+
+
+def face_neighbours(geometry: GridGeometry, cells: torch.Tensor) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+    """For each of the six face directions: ``(inside, flat)`` of the neighbours of cells
+    ``(K, 3)``; ``flat`` is -1 where the neighbour lies outside the grid."""
     for axis in range(3):
         for step in (-1, 1):
             shifted = cells.clone()
             shifted[:, axis] += step
-            inside = geo.contains_cell(shifted)
-            flat = torch.where(inside, geo.flat_index(shifted.clamp(min=0)), -1)
-            found |= inside & (belief.labels_of(env, flat) == label)
-    return found
+            inside = geometry.contains_cell(shifted)
+            yield inside, torch.where(inside, geometry.flat_index(shifted.clamp(min=0)), -1)

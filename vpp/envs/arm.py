@@ -183,7 +183,7 @@ class ArmEnv(EnvBase):
         labels = self.scene.ground_truth.labels.reshape(-1)
         self._roi_cells = torch.nonzero(labels == Label.ROI).squeeze(-1)
         self._occupied_cells = torch.nonzero(labels == Label.OCCUPIED).squeeze(-1)
-        self._rays = torch.from_numpy(self.camera.ray_directions(dtype=torch.float64).reshape(-1, 3).numpy())
+        self._rays = self.camera.ray_directions(dtype=torch.float64).reshape(-1, 3)
         # Where the camera may go, as planners see it (the inverse kinematics decides at
         # execution): within the arm's reach of its shoulder, above the pole, in the world.
         self.shoulder = torch.tensor([*cfg.pole, cfg.pole_height + 0.333], dtype=torch.float64)
@@ -331,14 +331,9 @@ class ArmEnv(EnvBase):
     # ------------------------------------------------------------------ outputs
     def _coverage(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         out = {}
-        for name, cells, wanted in (
-            ("roi", self._roi_cells, Label.ROI),
-            ("occupied", self._occupied_cells, Label.OCCUPIED),
-        ):
-            labels = self.belief.labels_at(cells.expand(self.batch_size[0], -1))
-            found = (labels == wanted) if wanted == Label.ROI else (labels >= wanted)
+        for name, cells in (("roi", self._roi_cells), ("occupied", self._occupied_cells)):
             total = torch.full((self.batch_size[0],), cells.numel())
-            out[name] = out[name + "_observable"] = (found.sum(1), total)
+            out[name] = out[name + "_observable"] = ((self.found_cells(name) >= 0).sum(1), total)
         return out
 
     def _outputs(self, terminated, truncated, coverage=None) -> TensorDictBase:

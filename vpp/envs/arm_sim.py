@@ -99,6 +99,7 @@ class ArmSim:
         self.client = BulletClient(connection_mode=pybullet.DIRECT)
         self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.camera = camera
+        self._rays = camera.ray_directions(dtype=torch.float64).numpy()  # (H, W, 3), body frame, once
         self.base = tuple(float(v) for v in base)
         self.position_tolerance = float(position_tolerance)
         self.angle_tolerance = math.radians(angle_tolerance_deg)
@@ -274,7 +275,7 @@ class ArmSim:
     def _cast(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cam, c = self.camera, self.client
         pose = self.camera_pose()
-        rays = cam.ray_directions(dtype=torch.float64).reshape(-1, 3).numpy() @ camera_rotation(pose[3:6]).T
+        rays = self._rays.reshape(-1, 3) @ camera_rotation(pose[3:6]).T
         starts = np.repeat(pose[None, :3], len(rays), axis=0)
         ends = starts + cam.max_range * rays
         hits = []
@@ -304,7 +305,7 @@ class ArmSim:
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
         depth = np.asarray(depth, dtype=np.float64).reshape(cam.height, cam.width)
         z = far * self.near / (far - (far - self.near) * depth)  # metric depth along the optical axis
-        forward = cam.ray_directions(dtype=torch.float64)[..., 0].numpy()
+        forward = self._rays[..., 0]
         distance = np.where(depth < 1.0 - 1e-6, z / forward, np.inf)
         distance = np.where(distance <= far, distance, np.inf)
         return distance, rgba[..., :3], np.asarray(seg).reshape(cam.height, cam.width)

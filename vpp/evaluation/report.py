@@ -47,9 +47,9 @@ def _read(path: Path) -> dict:
 
 def _paper(label: str) -> str:
     # the paper evaluated its learned policy with epsilon 0.15: only that row compares
-    if label.startswith("learned"):
-        label = "learned" if label == "learned (eps 0.15)" else "-"
-    key = label
+    if label.startswith("learned") and label != "learned (eps 0.15)":
+        return "-"
+    key = "learned" if label.startswith("learned") else label
     if key not in PAPER_COMPARISON:
         return "-"
     roi, occupied = PAPER_COMPARISON[key]

@@ -39,16 +39,31 @@ def plot_coverage_curves(
     for ax, (key, label) in zip(axes, _PANELS, strict=True):
         for name, by_key in curves.items():
             values = by_key[key].to(torch.float64)
-            mean = values.mean(0)
-            half = 1.96 * values.std(0, unbiased=values.shape[0] > 1) / max(1, values.shape[0]) ** 0.5
-            steps = torch.arange(1, mean.numel() + 1)
-            ax.plot(steps, mean, label=f"{name} ({float(mean[-1]):.2f})")
-            ax.fill_between(steps, (mean - half).clamp(0, 1), (mean + half).clamp(0, 1), alpha=0.2)
-        ax.set_xlabel("step")
-        ax.set_ylabel(label)
+            _mean_band(ax, torch.arange(1, values.shape[1] + 1), values, name, clamp=(0.0, 1.0))
         ax.set_ylim(0, 1)
-        ax.grid(alpha=0.3)
-        ax.legend(loc="lower right")
+        _label(ax, "step", label)
+    return _finish(fig, title, path)
+
+
+def _mean_band(ax, x: torch.Tensor, values: torch.Tensor, name: str, clamp: tuple[float, float] | None = None) -> None:
+    """The mean over episodes ``(episodes, len(x))`` and its 95 % band (clipped to ``clamp``)."""
+    mean = values.mean(0)
+    half = 1.96 * values.std(0, unbiased=values.shape[0] > 1) / max(1, values.shape[0]) ** 0.5
+    low, high = mean - half, mean + half
+    if clamp is not None:
+        low, high = low.clamp(*clamp), high.clamp(*clamp)
+    ax.plot(x, mean, label=f"{name} ({float(mean[-1]):.2f})")
+    ax.fill_between(x, low, high, alpha=0.2)
+
+
+def _label(ax, xlabel: str, ylabel: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+
+
+def _finish(fig: Figure, title: str | None, path: str | Path | None) -> Figure:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
@@ -62,13 +77,6 @@ _FRUIT_PANELS = (
     ("fruit_roi_percentage", "fruits found (within 0.20 m)"),
     ("fruit_true_roi_keys", "true ROI cells"),
 )
-
-
-def _mean_band(ax, x: torch.Tensor, sampled: torch.Tensor, name: str) -> None:
-    mean = sampled.mean(0)
-    half = 1.96 * sampled.std(0, unbiased=sampled.shape[0] > 1) / max(1, sampled.shape[0]) ** 0.5
-    ax.plot(x, mean, label=f"{name} ({float(mean[-1]):.2f})")
-    ax.fill_between(x, mean - half, mean + half, alpha=0.2)
 
 
 def plot_fruit_curves(
@@ -101,14 +109,6 @@ def plot_fruit_curves(
             sampled = torch.where(index >= 0, values.gather(1, index.clamp(min=0)), torch.zeros_like(grid))
             _mean_band(by_time, grid, sampled, name)
             _mean_band(by_step, torch.arange(1, values.shape[1] + 1), values, name)
-        for ax, xlabel in ((by_time, "simulated time (s)"), (by_step, "step")):
-            ax.set_xlabel(xlabel)
-            ax.set_ylabel(label)
-            ax.grid(alpha=0.3)
-            ax.legend(loc="lower right")
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
+        _label(by_time, "simulated time (s)", label)
+        _label(by_step, "step", label)
+    return _finish(fig, title, path)
