@@ -1,8 +1,8 @@
 """Steps per second of the robot-arm env (``vpp.make_arm_env``), random actions.
 
 Prints one JSON object per configuration with ``batch``, ``resolution``, ``image``,
-``sensing``, ``build_s`` (PyBullet worlds and meshes), ``reset_s`` and ``env_steps_per_s``
-(whole transformed steps: inverse kinematics, the RGB-D frame, the belief insertion, the
+``sensing``, ``control``, ``build_s`` (PyBullet worlds and meshes), ``reset_s`` and ``env_steps_per_s``
+(whole transformed steps: inverse kinematics, the path check, the joint control, the RGB-D frame, the belief insertion, the
 observation map and the reward), and ``executed`` (the share of moves the arm could make).
 
     python benchmarks/arm_step.py [--steps 50]
@@ -19,9 +19,10 @@ import torch
 import vpp
 
 
-def measure(steps: int, batch: int, resolution: float, image: tuple[int, int], sensing: str) -> dict:
+def measure(steps: int, batch: int, resolution: float, image: tuple[int, int], sensing: str, control: str) -> dict:
     start = time.perf_counter()
-    env = vpp.make_arm_env(num_envs=batch, arm={"resolution": resolution, "image": image, "sensing": sensing})
+    arm = {"resolution": resolution, "image": image, "sensing": sensing, "control": control}
+    env = vpp.make_arm_env(num_envs=batch, arm=arm)
     build = time.perf_counter() - start
     start = time.perf_counter()
     td = env.reset()
@@ -41,6 +42,7 @@ def measure(steps: int, batch: int, resolution: float, image: tuple[int, int], s
         "resolution": resolution,
         "image": list(image),
         "sensing": sensing,
+        "control": control,
         "build_s": round(build, 2),
         "reset_s": round(reset, 3),
         "env_steps_per_s": round(steps * batch / elapsed, 1),
@@ -52,12 +54,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=50)
     args = parser.parse_args()
-    for batch, resolution, image, sensing in [
-        (1, 0.01, (64, 48), "raycast"),
-        (1, 0.01, (64, 48), "render"),
-        (4, 0.01, (64, 48), "raycast"),
+    for batch, resolution, image, sensing, control in [
+        (1, 0.01, (64, 48), "raycast", "position"),
+        (1, 0.01, (64, 48), "raycast", "teleport"),
+        (1, 0.01, (64, 48), "render", "position"),
+        (4, 0.01, (64, 48), "raycast", "position"),
     ]:
-        print(json.dumps(measure(args.steps, batch, resolution, image, sensing)))
+        print(json.dumps(measure(args.steps, batch, resolution, image, sensing, control)))
 
 
 if __name__ == "__main__":

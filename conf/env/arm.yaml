@@ -22,6 +22,7 @@ arm:
   roi_detection: color  # or segmentation
   roi_erosion: 0
   sensing: raycast      # or render (getCameraImage)
+  control: position     # joint control in the stepped physics, or teleport (joints set at once)
 observation_map:
   azimuth_bins: 36
   polar_bins: 18

@@ -61,6 +61,49 @@ def test_inverse_kinematics_reaches_reachable_poses_and_refuses_the_rest(empty_s
     assert not sim.move_camera(into_pole).executed
 
 
+def test_joint_control_drives_the_arm_through_the_physics_to_the_solution():
+    """Position control ends where teleporting ends, and its time includes the motors' lag."""
+    results = {}
+    for control in ("position", "teleport"):
+        sim = ArmSim(place_plants((2.0, 2.0, 1.4), 0.02, []), CAMERA, base=(1.0, 1.0, 0.4), control=control)
+        start = np.array([1.5, 1.0, 0.85, 0.0, math.radians(17), 0.0])
+        assert sim.move_camera(start, teleport=True).executed
+        result = sim.move_camera(start + np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.0]))
+        assert result.executed, result.reason
+        results[control] = (result.seconds, sim.camera_pose(), sim.client.getJointState(sim.arm, 1)[1])
+        sim.close()
+    (driven, driven_pose, _), (planned, planned_pose, _) = results["position"], results["teleport"]
+    assert np.linalg.norm(driven_pose[:3] - planned_pose[:3]) < 0.002  # the motors reach the IK solution
+    assert planned < driven < planned + 0.5  # the trajectory's duration, plus settling
+    # whole physics steps: the simulated time is a multiple of the time step
+    assert driven * 240 == pytest.approx(round(driven * 240), abs=1e-6)
+
+
+def test_a_move_whose_path_touches_something_is_refused():
+    """Both ends are clear; the straight joint path between them passes through a box."""
+    sim = ArmSim(place_plants((2.0, 2.0, 1.4), 0.02, []), CAMERA, base=(1.0, 1.0, 0.4))
+    start = np.array([1.5, 1.0, 0.85, 0.0, math.radians(17), 0.0])
+    assert sim.move_camera(start, teleport=True).executed
+    goal = start + np.array([0.0, 0.3, 0.0, 0.0, 0.0, 0.0])
+    sim.add_box((1.44, 1.136, 0.963), (0.01, 0.01, 0.01))  # where the hand passes half-way
+    before = sim.joints()
+    result = sim.move_camera(goal)
+    assert not result.executed and result.reason == "contact on the way"
+    assert sim.joints() == pytest.approx(before)
+    assert sim.move_camera(goal, teleport=True).executed  # the end itself is clear
+    sim.close()
+
+
+def test_bad_control_and_step_options_are_refused():
+    scene = place_plants((2.0, 2.0, 1.4), 0.02, [])
+    with pytest.raises(ValueError, match="control"):
+        ArmSim(scene, CAMERA, base=(1.0, 1.0, 0.4), control="torque")
+    with pytest.raises(ValueError, match="path_step_deg"):
+        ArmSim(scene, CAMERA, base=(1.0, 1.0, 0.4), path_step_deg=0)
+    with pytest.raises(ValueError, match="ArmConfig.control"):
+        ArmConfig(control="velocity")
+
+
 def test_depth_of_a_known_box_back_projects_onto_its_face(empty_sim):
     sim = empty_sim
     pose = sim.camera_pose()

@@ -78,6 +78,8 @@ class ArmConfig:
             (an edge pixel's point can land beside the fruit: a false ROI cell).
         sensing: ``"raycast"`` (exact depth, colours of the bodies hit) or ``"render"``
             (``getCameraImage``; see :meth:`~vpp.envs.arm_sim.ArmSim.render`).
+        control: ``"position"`` (joint control: the motors track each move's joint
+            trajectory in the stepped physics) or ``"teleport"`` (joints set at once).
         plants: the plant sources, in turn (as :class:`~vpp.scene.SceneConfig`'s: preset
             names, :class:`~vpp.scene.plants.PlantParams`, or loaded
             :class:`~vpp.scene.templates.PlantTemplate` such as VG07_6 at the world's
@@ -104,6 +106,7 @@ class ArmConfig:
     roi_detection: str = "color"
     roi_erosion: int = 0
     sensing: str = "raycast"
+    control: str = "position"
     start_distance: float = 0.5
     start_height: float = 0.45
     start_pitch_deg: float = 17.0
@@ -116,6 +119,8 @@ class ArmConfig:
             raise ValueError(
                 f"ArmConfig.fruit_plants must lie in [0, {len(self.plant_offsets)}], got {self.fruit_plants}"
             )
+        if self.control not in ("position", "teleport"):
+            raise ValueError(f"ArmConfig.control must be 'position' or 'teleport', got {self.control!r}")
         if self.time_budget <= 0 or self.move_step <= 0 or self.max_range <= 0:
             raise ValueError("ArmConfig: time_budget, move_step and max_range must be positive")
 
@@ -178,7 +183,9 @@ class ArmEnv(EnvBase):
         )
         self.camera = cfg.camera
         base = (*cfg.pole, cfg.pole_height)
-        self.sims = [ArmSim(self.scene, self.camera, base, sensing=cfg.sensing) for _ in range(num_envs)]
+        self.sims = [
+            ArmSim(self.scene, self.camera, base, sensing=cfg.sensing, control=cfg.control) for _ in range(num_envs)
+        ]
         self.belief = BeliefMap(self.geometry, num_envs, mode="probabilistic")
         labels = self.scene.ground_truth.labels.reshape(-1)
         self._roi_cells = torch.nonzero(labels == Label.ROI).squeeze(-1)
@@ -253,7 +260,7 @@ class ArmEnv(EnvBase):
                 0.0,
             ]
         )
-        result = sim.move_camera(target)
+        result = sim.move_camera(target, teleport=True)  # placing the arm costs no episode time
         if not result.executed:
             raise RuntimeError(
                 f"ArmEnv: the arm cannot reach its start pose {target.round(3).tolist()} ({result.reason})"

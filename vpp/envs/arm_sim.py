@@ -10,9 +10,13 @@ left, z up: :func:`~vpp.sensor.camera.rotation_from_ypr`); the tool frame looks 
 own z axis, so the tool orientation is the camera's times a fixed offset.
 
 A move (:meth:`ArmSim.move_camera`) solves the inverse kinematics for the target camera
-pose, checks the solution reaches it (position and angle tolerances) and touches nothing
-(self, pole, plants), and only then executes it; its cost in simulated seconds is the
-slowest joint's travel over its velocity limit.
+pose, checks the solution reaches it (position and angle tolerances) and that neither it
+nor the straight joint-space path to it touches anything (self, pole, plants), and only
+then executes it. Execution is joint control (``control="position"``, the default): the
+arm's motors track a synchronised joint trajectory, every joint arriving together with the
+slowest at its velocity limit, while PyBullet steps the physics; the move costs the
+simulated seconds that took. ``control="teleport"`` sets the joints to the solution and
+charges the trajectory's duration without stepping (faster, for quick experiments).
 """
 
 from __future__ import annotations
@@ -81,6 +85,25 @@ class ArmSim:
         base: the arm's base position on top of the pole (metres).
         position_tolerance, angle_tolerance_deg: how close the inverse kinematics must
             bring the tool to a target for the move to count as reachable.
+        sensing: ``"raycast"`` or ``"render"`` (see :meth:`render`).
+        control: ``"position"`` (motors track the joint trajectory, physics stepped) or
+            ``"teleport"`` (joints set to the solution).
+        path_step_deg: the largest joint change between two collision checks along a path.
+        time_step: the physics step (seconds).
+        position_gain: the motors' position gain (joint control).
+
+    Example:
+        >>> import math, numpy as np
+        >>> from vpp.envs.arm import ArmConfig
+        >>> from vpp.scene.layout import place_plants
+        >>> sim = ArmSim(place_plants((2.0, 2.0, 1.4), 0.02, []), ArmConfig().camera, base=(1.0, 1.0, 0.4))
+        >>> start = np.array([1.5, 1.0, 0.85, 0.0, math.radians(17), 0.0])
+        >>> sim.move_camera(start).executed
+        True
+        >>> result = sim.move_camera(start + [0.1, 0, 0, 0, 0, 0])
+        >>> result.executed, round(float(np.linalg.norm(sim.camera_pose()[:3] - start[:3])), 2)
+        (True, 0.1)
+        >>> sim.close()
     """
 
     def __init__(
@@ -92,10 +115,22 @@ class ArmSim:
         angle_tolerance_deg: float = 3.0,
         near: float = 0.03,
         sensing: str = "raycast",
+        control: str = "position",
+        path_step_deg: float = 2.0,
+        time_step: float = 1 / 240,
+        position_gain: float = 0.3,
     ) -> None:
         if sensing not in ("raycast", "render"):
             raise ValueError(f"ArmSim: sensing must be 'raycast' or 'render', got {sensing!r}")
+        if control not in ("position", "teleport"):
+            raise ValueError(f"ArmSim: control must be 'position' or 'teleport', got {control!r}")
+        if path_step_deg <= 0 or time_step <= 0:
+            raise ValueError(f"ArmSim: path_step_deg and time_step must be positive, got {path_step_deg}, {time_step}")
         self.sensing = sensing
+        self.control = control
+        self.path_step = math.radians(path_step_deg)
+        self.time_step = float(time_step)
+        self.position_gain = float(position_gain)  # PyBullet's default 0.1 lags: slower settling
         self.client = BulletClient(connection_mode=pybullet.DIRECT)
         self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
         self.camera = camera
@@ -105,6 +140,7 @@ class ArmSim:
         self.angle_tolerance = math.radians(angle_tolerance_deg)
         self.near = float(near)
         c = self.client
+        c.setTimeStep(self.time_step)  # no gravity (PyBullet's default): a camera arm, no payload
         flags = pybullet.URDF_USE_SELF_COLLISION | pybullet.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
         self.arm = c.loadURDF("franka_panda/panda.urdf", basePosition=self.base, useFixedBase=True, flags=flags)
         self.limits = [c.getJointInfo(self.arm, j)[8:12] for j in range(_ARM_JOINTS)]  # lower, upper, force, velocity
@@ -235,23 +271,87 @@ class ArmSim:
                 break
         return reached, error, angle
 
-    def move_camera(self, target: np.ndarray) -> MoveResult:
-        """Move the tool to camera pose ``target`` if the arm can reach it without contact."""
-        start = self.joints()
+    def _path_clear(self, start: np.ndarray, goal: np.ndarray) -> bool:
+        """Whether the straight joint-space path from ``start`` to ``goal`` touches nothing.
+
+        Checked at joint steps of at most ``path_step_deg`` (the end pose is checked apart).
+        """
+        samples = math.ceil(float(np.max(np.abs(goal - start))) / self.path_step)
+        for k in range(1, samples):
+            self.set_joints(start + (goal - start) * (k / samples))
+            if self._touching():
+                return False
+        return True
+
+    def _drive(self, start: np.ndarray, goal: np.ndarray, duration: float) -> float:
+        """Joint control: the motors track the synchronised trajectory ``start -> goal``.
+
+        Every joint moves at a constant speed so that all arrive after ``duration``; then
+        the motors hold ``goal`` until the joints settle (within 1 mrad, at most 0.5 s).
+        Returns the simulated seconds spent.
+        """
+        c = self.client
+        joints = list(range(_ARM_JOINTS))
+        forces = [lim[2] for lim in self.limits]
+        gains = [self.position_gain] * _ARM_JOINTS
+        steps = max(1, math.ceil(duration / self.time_step))
+        velocity = ((goal - start) / (steps * self.time_step)).tolist()
+        self.set_joints(start)  # at rest where the trajectory begins
+        for k in range(1, steps + 1):
+            setpoint = (start + (goal - start) * (k / steps)).tolist()
+            c.setJointMotorControlArray(
+                self.arm,
+                joints,
+                pybullet.POSITION_CONTROL,
+                targetPositions=setpoint,
+                targetVelocities=velocity,
+                forces=forces,
+                positionGains=gains,
+            )
+            c.stepSimulation()
+        hold = [0.0] * _ARM_JOINTS
+        c.setJointMotorControlArray(
+            self.arm,
+            joints,
+            pybullet.POSITION_CONTROL,
+            targetPositions=goal.tolist(),
+            targetVelocities=hold,
+            forces=forces,
+            positionGains=gains,
+        )
+        settle = 0
+        while np.max(np.abs(np.array(self.joints()) - goal)) > 1e-3 and settle < round(0.5 / self.time_step):
+            c.stepSimulation()
+            settle += 1
+        return (steps + settle) * self.time_step
+
+    def move_camera(self, target: np.ndarray, teleport: bool = False) -> MoveResult:
+        """Move the tool to camera pose ``target`` if the arm can reach it without contact.
+
+        ``teleport`` sets the joints whatever :attr:`control` says (placing the arm at an
+        episode's start, which costs no episode time).
+        """
+        start = np.array(self.joints())
         rotation = camera_rotation(target[3:6]) @ _TOOL_IN_CAMERA
         quaternion = _quaternion(rotation)
         _, error, angle = self._solve(target, quaternion)
-        q = self.joints()
+        goal = np.array(self.joints())
         reason = ""
         if error > self.position_tolerance or angle > self.angle_tolerance:
             reason = f"unreachable (off by {error * 100:.1f} cm, {math.degrees(angle):.1f} deg)"
         elif self._touching():
             reason = "contact"
+        elif not teleport and not self._path_clear(start, goal):
+            reason = "contact on the way"
         if reason:
             self.set_joints(start)
             return MoveResult(False, 0.0, reason)
-        seconds = max(abs(a - b) / lim[3] for a, b, lim in zip(q, start, self.limits, strict=True))
-        return MoveResult(True, float(seconds))
+        # the slowest joint at its velocity limit sets the trajectory's duration
+        duration = max(abs(a - b) / lim[3] for a, b, lim in zip(goal, start, self.limits, strict=True))
+        if teleport or self.control == "teleport":
+            self.set_joints(goal)
+            return MoveResult(True, float(duration))
+        return MoveResult(True, self._drive(start, goal, duration))
 
     # ------------------------------------------------------------------ sensing
     def render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
