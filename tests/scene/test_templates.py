@@ -220,3 +220,48 @@ def test_vg07_6_alignment_constant_is_inches(vg07_6) -> None:
     # At the files' own scale (inches to metres) the plant is about 0.82 m tall.
     t = load_plant(vg07_6 / "VG07_6.binvox", scale=0.0254, resolution=0.02)
     assert t.height == pytest.approx(0.824, abs=0.02)
+
+
+def test_plant_from_grids_merges_octomap_files_roi_over_occupied(tmp_path):
+    from vpp.scene import plant_from_grids
+    from vpp.world.io import read_bt, write_bt
+
+    res = 0.05
+    plant = LabelGrid.empty(GridGeometry((0.0, 0.0, 0.0), res, (4, 4, 6)), fill=Label.UNKNOWN)
+    plant.labels[1:3, 1:3, :] = int(Label.OCCUPIED)  # a stem
+    plant.labels[0, 0, 0] = int(Label.FREE)
+    fruit = LabelGrid.empty(GridGeometry((0.05, 0.05, 0.2), res, (2, 2, 2)), fill=Label.FREE)
+    fruit.labels[:] = int(Label.OCCUPIED)  # a .bt file knows only occupied: read back as ROI
+    write_bt(tmp_path / "plant.bt", plant)
+    write_bt(tmp_path / "fruits.bt", fruit)
+    template = plant_from_grids(
+        "stem", [read_bt(tmp_path / "plant.bt"), read_bt(tmp_path / "fruits.bt", occupied_label=Label.ROI)]
+    )
+    assert template.count(Label.ROI) == 8  # the fruit cells, over the stem's
+    assert template.count(Label.OCCUPIED) == 4 * 6 - 8
+    assert template.count(Label.UNKNOWN) == 0  # unknown became free
+    assert template.num_fruits == 1 and template.fruits[0].num_cells == 8
+
+
+def test_plant_from_grids_names_the_grid_that_does_not_fit():
+    from vpp.scene import plant_from_grids
+
+    a = LabelGrid.empty(GridGeometry((0.0, 0.0, 0.0), 0.05, (2, 2, 2)), fill=Label.OCCUPIED)
+    b = LabelGrid.empty(GridGeometry((0.0, 0.0, 0.0), 0.02, (2, 2, 2)), fill=Label.OCCUPIED)
+    c = LabelGrid.empty(GridGeometry((0.01, 0.0, 0.0), 0.05, (2, 2, 2)), fill=Label.OCCUPIED)
+    with pytest.raises(ValueError, match="grid 1 has resolution 0.02"):
+        plant_from_grids("x", [a, b])
+    with pytest.raises(ValueError, match="grid 1's origin"):
+        plant_from_grids("x", [a, c])
+    with pytest.raises(ValueError, match="no grid"):
+        plant_from_grids("x", [])
+
+
+def test_the_real_octomap_fruits_become_the_plants_roi(vg07_6):
+    from vpp.scene import plant_from_grids
+    from vpp.world.io import read_bt
+
+    fruits = read_bt(vg07_6 / "VG07_6_fruits_0.01.bt", occupied_label=Label.ROI)
+    template = plant_from_grids("VG07_6 fruits", [fruits])
+    assert template.count(Label.ROI) == fruits.count(Label.ROI) > 0
+    assert template.num_fruits == 7  # the plant's seven fruits

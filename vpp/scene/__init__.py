@@ -1,7 +1,8 @@
 """Scenes: procedural and loaded plants, and random layouts of them -> ground-truth worlds.
 
 - :mod:`vpp.scene.templates`: :class:`PlantTemplate` (one plant, its own frame) and plants
-  loaded from binvox or mesh files (:func:`load_plant`, :func:`load_vg07_6`).
+  loaded from binvox or mesh files (:func:`load_plant`, :func:`load_vg07_6`) or from
+  voxel grids such as OctoMap files (:func:`plant_from_grids`).
 - :mod:`vpp.scene.plants`: procedural pepper-like plants (:class:`PlantParams`, presets).
 - :mod:`vpp.scene.layout`: :func:`make_scene` places plants in a world -> :class:`Scene`.
 
@@ -22,6 +23,7 @@ from vpp.scene.templates import (
     label_fruits,
     load_plant,
     load_vg07_6,
+    plant_from_grids,
     read_fruit_boxes,
 )
 
@@ -44,5 +46,6 @@ __all__ = [
     "load_vg07_6",
     "make_scene",
     "place_plants",
+    "plant_from_grids",
     "read_fruit_boxes",
 ]

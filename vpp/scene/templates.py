@@ -52,6 +52,7 @@ __all__ = [
     "label_fruits",
     "load_plant",
     "load_vg07_6",
+    "plant_from_grids",
     "read_fruit_boxes",
 ]
 
@@ -536,6 +537,46 @@ def load_plant(
     offset = tuple(float(v) for v in delta - shift * s)
     frame = SourceFrame(scale=s, offset=offset, fruit_scale=fruit_scale)  # type: ignore[arg-type]
     return dataclasses.replace(template, source_frame=frame)
+
+
+def plant_from_grids(name: str, grids: Sequence[LabelGrid]) -> PlantTemplate:
+    """A template from voxel grids on one lattice, such as OctoMap files of a plant and its fruits.
+
+    The grids are merged (a cell takes the highest label any grid gives it, so ``ROI``
+    wins over ``OCCUPIED``), ``UNKNOWN`` cells become ``FREE``, and the result is trimmed
+    and recentred as :meth:`PlantTemplate.from_labels` does.
+
+    Args:
+        name: the template's name.
+        grids: :class:`~vpp.world.grid.LabelGrid` s of one resolution whose origins lie on
+            that resolution's lattice (as every ``.bt`` file of one resolution does).
+
+    Raises:
+        ValueError: naming the grid whose resolution or origin does not fit the first's.
+
+    >>> from vpp.world.io import read_bt
+    >>> plant = read_bt("plant.bt")  # doctest: +SKIP
+    >>> fruits = read_bt("fruits.bt", occupied_label=Label.ROI)  # doctest: +SKIP
+    >>> template = plant_from_grids("my_plant", [plant, fruits])  # doctest: +SKIP
+    """
+    if not grids:
+        raise ValueError(f"plant_from_grids({name!r}): no grid given")
+    resolution = grids[0].geometry.resolution
+    for k, grid in enumerate(grids):
+        geometry = grid.geometry
+        if not math.isclose(geometry.resolution, resolution, rel_tol=1e-9):
+            raise ValueError(
+                f"plant_from_grids({name!r}): grid {k} has resolution {geometry.resolution}, grid 0 has {resolution}"
+            )
+        steps = np.asarray(geometry.origin) / resolution
+        if not np.allclose(steps, np.rint(steps), atol=1e-6):
+            raise ValueError(
+                f"plant_from_grids({name!r}): grid {k}'s origin {geometry.origin} is not on the {resolution} m lattice"
+            )
+    merged = _merge(list(grids), resolution)
+    labels = merged.labels.clone()
+    labels[labels == int(Label.UNKNOWN)] = int(Label.FREE)
+    return PlantTemplate.from_labels(name, labels, resolution)
 
 
 def load_vg07_6(folder: str | os.PathLike[str], resolution: float = 0.01, target_height: float = 0.85) -> PlantTemplate:
