@@ -125,7 +125,10 @@ def make_env(
         reward: ``terms`` and ``scale`` of :class:`~vpp.transforms.ExplorationReward`
             (``conf/reward/``; default: the paper's).
         actions: :meth:`~vpp.envs.ActionSet.standard` arguments (``conf/env/actions/``).
-        fixed_scene, scene_seed, scene_pool, workspace_margin: see :class:`~vpp.envs.P3DEnv`.
+        fixed_scene: see :class:`~vpp.envs.P3DEnv`.
+        scene_seed: see :class:`~vpp.envs.P3DEnv`.
+        scene_pool: see :class:`~vpp.envs.P3DEnv`.
+        workspace_margin: see :class:`~vpp.envs.P3DEnv`.
         max_steps: the episode's time limit (``truncated``); ``None`` for none.
         pose_history: N, pose changes the network sees.
         observation_map: :class:`~vpp.transforms.ObservationMap` arguments.
@@ -194,7 +197,13 @@ def make_arm_env(
 
     Args:
         arm: :class:`~vpp.envs.arm.ArmConfig` fields (``conf/env/arm.yaml``'s ``arm``).
-        the rest: as :func:`make_env`.
+        num_envs: as :func:`make_env`.
+        seed: as :func:`make_env`.
+        reward: as :func:`make_env`.
+        max_steps: as :func:`make_env`.
+        pose_history: as :func:`make_env`.
+        observation_map: as :func:`make_env`.
+        visit_map: as :func:`make_env`.
 
     >>> env = make_arm_env(arm={"resolution": 0.02, "image": [32, 24]})
     >>> env.reset()["observation_map"].shape

@@ -57,11 +57,14 @@ class RoiSamplingPlanner(EnvPolicy):
     Args:
         env: the P3D env (transformed or not).
         seed: the planner's random stream.
-        roi_candidates, frontier_candidates, random_candidates: views sampled per plan.
+        roi_candidates: views sampled per plan at ROI frontiers.
+        frontier_candidates: views sampled per plan at general frontiers.
+        random_candidates: views sampled per plan anywhere in the workspace.
         view_distance: ``(min, max)`` metres from a view to its target.
         elevation_deg: ``(min, max)`` elevation of the view above its target.
         cost_weight: utility lost per step of the walk (gains are scaled to 1 per plan).
-        rays, roi_weight: of the :class:`~vpp.agents.view_gain.ViewGain`.
+        rays: of the :class:`~vpp.agents.view_gain.ViewGain`.
+        roi_weight: of the :class:`~vpp.agents.view_gain.ViewGain`.
     """
 
     any_env = True  # checked below: what it reads

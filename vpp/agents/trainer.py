@@ -76,7 +76,8 @@ def train(
         in_keys: observation keys of the network.
         config: budget and cadence.
         out_dir: the run directory; checkpoints go to ``out_dir/checkpoints/``.
-        logger: a TorchRL logger (``log_scalar(name, value, step)``), or ``None``.
+        logger (torchrl.record.loggers.Logger | None): a TorchRL logger
+            (``log_scalar(name, value, step)``), or ``None``.
         resume: continue from ``out_dir/checkpoints/last.pt`` if it exists.
         on_batch: called with the frame count after each batch (tests, callbacks).
     """

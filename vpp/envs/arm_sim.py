@@ -83,8 +83,10 @@ class ArmSim:
         scene: the plants (their cells become meshes; fruits separate red bodies).
         camera: the RGB-D camera's intrinsics and range.
         base: the arm's base position on top of the pole (metres).
-        position_tolerance, angle_tolerance_deg: how close the inverse kinematics must
-            bring the tool to a target for the move to count as reachable.
+        position_tolerance: how close (metres) the inverse kinematics must bring the tool
+            to a target for the move to count as reachable.
+        angle_tolerance_deg: the same for the tool's orientation (degrees).
+        near: the renderer's near clipping plane (metres; ``sensing="render"``).
         sensing: ``"raycast"`` or ``"render"`` (see :meth:`render`).
         control: ``"position"`` (motors track the joint trajectory, physics stepped) or
             ``"teleport"`` (joints set to the solution).

@@ -62,7 +62,9 @@ class OModule(nn.Module):
     Args:
         in_shape: ``(C, H, W)`` of one observation map.
         conv_channels: output channels of each convolution.
-        kernel_size, stride, padding: of every convolution (padding on each side).
+        kernel_size: of every convolution.
+        stride: of every convolution.
+        padding: of every convolution (on each side).
         fc: sizes of the fully connected layers after flattening; the last is ``out_features``.
         circular_azimuth: pad the azimuth axis circularly instead of with zeros.
     """

@@ -205,7 +205,9 @@ def build_qnet(
             (a dotted path, resolved with importlib) builds that class; otherwise the name
             must be one of :data:`NETWORK_MODULES`. The class is called with the input
             shape of its ``in_key`` first, then the keyword arguments.
-        input_shapes, num_actions, head: as for :class:`QNetwork`.
+        input_shapes: as for :class:`QNetwork`.
+        num_actions: as for :class:`QNetwork`.
+        head: as for :class:`QNetwork`.
 
     Raises:
         ValueError: naming the module, for an unknown name, a bad ``_target_`` or bad arguments.

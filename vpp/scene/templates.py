@@ -481,10 +481,11 @@ def load_plant(
         part_labels: mesh part name patterns to labels, e.g. ``{"fruit": Label.ROI}``.
         fill: fill closed mesh parts of the plant file (binvox files are taken as they are;
             fruit meshes are always filled).
-        samples, fruit_samples: how binvox voxels are resampled (see
+        samples: how the plant's binvox voxels are resampled (see
             :func:`~vpp.world.io.resample`): 2 points per voxel edge for the fine plant voxels
-            (reproduces the reference's VG07_6 grid), nearest neighbour (1) for fruit shells
-            close to the target resolution (keeps them one cell thick).
+            (reproduces the reference's VG07_6 grid).
+        fruit_samples: how the fruits' binvox voxels are resampled: nearest neighbour (1)
+            for fruit shells close to the target resolution (keeps them one cell thick).
         name: the template's name (default: the plant file's stem).
 
     When the files are binvox, the plant's lowest corner is moved onto a cell corner before

@@ -571,9 +571,10 @@ def apply_misses(
     """One OctoMap miss for every cell the segments pass, once per cell (the scan's pass).
 
     Args:
-        occupancy, roi: a probabilistic belief's ``(B, N)`` code tensors, ``N`` a multiple
+        occupancy: a probabilistic belief's ``(B, N)`` occupancy code tensor, ``N`` a multiple
             of 4. Cells whose occupancy byte has ``SCAN_FLAG`` set are skipped; every cell
             this call updates gets the flag, so the caller clears it after the scan.
+        roi: the belief's ``(B, N)`` ROI code tensor, the same shape.
         geometry: the grid.
         origins: ``(B, 3)`` segment origins in metres.
         directions: ``(B, R, 3)`` unit directions.

@@ -289,8 +289,9 @@ def episode_figures(
     ``columns`` (:func:`plot_observation_map`; three columns read well on a page).
 
     Returns:
-        ``{"observation_map": out_dir / "observation_map.png", "trajectory": out_dir /
-        "trajectory.png"}``: the last step's map and the path from the reset pose on.
+        The written files by name: ``"observation_map"`` (``out_dir / "observation_map.png"``,
+        the last step's map) and ``"trajectory"`` (``out_dir / "trajectory.png"``, the path
+        from the reset pose on).
     """
     from vpp.make import make_env  # the factory sits above the layers; import it only here
 

@@ -318,9 +318,11 @@ class BeliefMap:
         """``probabilistic`` mode: integrate one scan with OctoMap's update rule.
 
         Args:
-            env_hit, flat_hit: cells where measured points landed (endpoints).
+            env_hit: cells where measured points landed (endpoints): their env index.
+            flat_hit: the same cells' flat index in their world.
             hit_is_roi: whether each endpoint's point was classified ROI.
-            env_free, flat_free: cells the rays passed through before their endpoints.
+            env_free: cells the rays passed through before their endpoints: their env index.
+            flat_free: the same cells' flat index in their world.
 
         Returns ``(B, 4)`` counts of cells whose label changed, by their new label.
         """
