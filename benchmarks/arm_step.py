@@ -2,7 +2,7 @@
 
 Prints one JSON object per configuration with ``batch``, ``resolution``, ``image``,
 ``sensing``, ``control``, ``build_s`` (PyBullet worlds and meshes), ``reset_s`` and ``env_steps_per_s``
-(whole transformed steps: inverse kinematics, the path check, the joint control, the RGB-D frame, the belief insertion, the
+(whole transformed steps: inverse kinematics, the path check, joint control, the RGB-D frame, the belief insertion, the
 observation map and the reward), and ``executed`` (the share of moves the arm could make).
 
     python benchmarks/arm_step.py [--steps 50]

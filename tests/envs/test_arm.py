@@ -100,7 +100,7 @@ def test_bad_control_and_step_options_are_refused():
         ArmSim(scene, CAMERA, base=(1.0, 1.0, 0.4), control="torque")
     with pytest.raises(ValueError, match="path_step_deg"):
         ArmSim(scene, CAMERA, base=(1.0, 1.0, 0.4), path_step_deg=0)
-    with pytest.raises(ValueError, match="ArmConfig.control"):
+    with pytest.raises(ValueError, match=r"ArmConfig\.control"):
         ArmConfig(control="velocity")
 
 

@@ -249,7 +249,7 @@ def test_plant_from_grids_names_the_grid_that_does_not_fit():
     a = LabelGrid.empty(GridGeometry((0.0, 0.0, 0.0), 0.05, (2, 2, 2)), fill=Label.OCCUPIED)
     b = LabelGrid.empty(GridGeometry((0.0, 0.0, 0.0), 0.02, (2, 2, 2)), fill=Label.OCCUPIED)
     c = LabelGrid.empty(GridGeometry((0.01, 0.0, 0.0), 0.05, (2, 2, 2)), fill=Label.OCCUPIED)
-    with pytest.raises(ValueError, match="grid 1 has resolution 0.02"):
+    with pytest.raises(ValueError, match=r"grid 1 has resolution 0\.02"):
         plant_from_grids("x", [a, b])
     with pytest.raises(ValueError, match="grid 1's origin"):
         plant_from_grids("x", [a, c])

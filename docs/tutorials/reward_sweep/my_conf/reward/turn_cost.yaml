@@ -1,0 +1,9 @@
+# The paper's reward plus a cost per radian turned (my_rewards.turning).
+terms:
+  roi: 200.0
+  occupied: 1.0
+  visit: 100.0
+  turning:
+    weight: -100.0
+    fn: my_rewards:turning
+scale: 0.001
