@@ -1,4 +1,4 @@
-# The paper's reward plus a cost per radian turned (my_rewards.turning).
+# The paper's reward plus a cost per turn step (15 degrees) turned (my_rewards.turning).
 terms:
   roi: 200.0
   occupied: 1.0
