@@ -1,0 +1,75 @@
+"""Why a greedy learned policy loops: refused moves, and how little its Q-values tell them apart.
+
+A refused move (out of the workspace, into a plant box) leaves the camera where it is and
+earns nothing. With no collision penalty (the paper's reward) its true value is
+``Q(s, refused) = gamma * V(s)``: only ``(1 - gamma) V(s)``, 1 % of the state's value,
+below the best action's. A Q-network whose errors exceed that margin can rank a refused
+move first; the state does not change, so the greedy policy picks it again and again.
+
+Prints one JSON object for the checkpoint's greedy policy on ``--episodes`` evaluation
+episodes (the scenes and starts of ``vpp-eval`` with the same seed):
+
+- ``refused_share``: the share of steps whose move was refused;
+- ``repeat_after_refused``: how often the step after a refused move repeats the same action;
+- ``one_percent_of_q``: the median of ``(1 - gamma) * |max_a Q|`` over all steps, the margin
+  a refused move should lose by;
+- ``q_gap_median``: the median gap between the best and the second-best Q-value, and
+  ``q_gap_below_margin``: the share of steps where that gap is below the 1 % margin;
+- ``roi_coverage``: the final ROI coverage of the observable cells, mean over episodes.
+
+    python benchmarks/greedy_loops.py RUN_DIR/checkpoints/last.pt [--episodes 4] [--steps 400]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from vpp.evaluate import learned_policy
+from vpp.train import env_from_config
+
+
+def measure(checkpoint: Path, episodes: int, steps: int, seed: int) -> dict:
+    cfg = OmegaConf.load(checkpoint.parent.parent / ".hydra" / "config.yaml")
+    env = env_from_config(cfg, num_envs=episodes, max_steps=steps, scene_pool=None, seed=seed)
+    policy = learned_policy(checkpoint, env)
+    with torch.no_grad():
+        td = env.rollout(steps, policy=policy, break_when_any_done=False)
+    env.close()
+    q = td["action_value"]  # (B, T, A)
+    action = td["action"]
+    action = action.argmax(-1) if action.shape == q.shape else action.reshape(q.shape[:2])
+    refused = td["next", "collision"].reshape(q.shape[:2])
+    repeat = (action[:, 1:] == action[:, :-1]) & refused[:, :-1]
+    top2 = q.topk(2, dim=-1).values
+    gap = top2[..., 0] - top2[..., 1]
+    margin = (1 - float(cfg.agent.gamma)) * top2[..., 0].abs()
+    return {
+        "checkpoint": str(checkpoint),
+        "episodes": episodes,
+        "steps": steps,
+        "refused_share": round(float(refused.float().mean()), 3),
+        "repeat_after_refused": round(float(repeat.sum() / refused[:, :-1].sum().clamp(min=1)), 3),
+        "one_percent_of_q": round(float(margin.median()), 4),
+        "q_gap_median": round(float(gap.median()), 4),
+        "q_gap_below_margin": round(float((gap < margin).float().mean()), 3),
+        "roi_coverage": round(float(td["next", "coverage", "roi_observable"][:, -1].mean()), 3),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--episodes", type=int, default=4)
+    parser.add_argument("--steps", type=int, default=400)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    print(json.dumps(measure(args.checkpoint, args.episodes, args.steps, args.seed)))
+
+
+if __name__ == "__main__":
+    main()
