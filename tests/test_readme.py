@@ -31,3 +31,9 @@ def test_every_vpp_folder_is_a_listed_package():
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "vpp").rglob("__init__.py")}
     assert found | {"vpp.conf"} == listed
+
+
+def test_the_docs_install_page_gives_the_readmes_two_commands():
+    readme = _commands((ROOT / "README.md").read_text())
+    page = _commands((ROOT / "docs" / "install.md").read_text())
+    assert page[:2] == readme, "docs/install.md must open with the README's two commands"
