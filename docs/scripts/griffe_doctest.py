@@ -15,9 +15,8 @@ vpp's docstrings are Google style, with three habits from Sphinx that Markdown d
   does; a leading ``~`` shows only the last component.
 
 Only the docstrings' text as the docs see it changes; the source files are left alone.
-Loaded through the ``extensions`` option of the first ``:::`` block of each page in
-``docs/reference/api/`` (Griffe loads the package once, with the options of the first block
-that needs it; the path is relative to ``mkdocs.yml``).
+Loaded through the mkdocstrings handler's ``extensions`` option in ``mkdocs.yml`` (the
+path is relative to it), so every ``:::`` block of the site gets it.
 """
 
 from __future__ import annotations
