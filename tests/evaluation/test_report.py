@@ -13,3 +13,43 @@ def test_a_directory_without_results_is_named_in_the_error(tmp_path):
     (tmp_path / "summary.json").write_text("{not json")
     with pytest.raises(ValueError, match=r"summary\.json is not valid JSON"):
         results_page(tmp_path, out=tmp_path / "results.md")
+
+
+def _comparison(run):
+    import json
+
+    summary = {
+        "meta": {"episodes": 2, "steps": 5, "seed": 0, "command": "vpp-eval policy=random"},
+        "policies": {
+            "random": {
+                "roi_coverage": 0.2,
+                "roi_coverage_ci": 0.1,
+                "occupied_coverage": 0.3,
+                "occupied_coverage_ci": 0.1,
+                "roi_auc": 0.1,
+                "collisions": 1.0,
+                "path_length_m": 3.0,
+                "decision_ms": 0.1,
+            }
+        },
+    }
+    run.mkdir()
+    (run / "summary.json").write_text(json.dumps(summary))
+    return run
+
+
+def test_a_stopped_training_run_is_described_from_its_last_checkpoint(tmp_path):
+    import torch
+
+    train = tmp_path / "train"
+    (train / "checkpoints").mkdir(parents=True)
+    (train / ".hydra").mkdir()
+    (train / ".hydra" / "config.yaml").write_text("seed: 0\ntrain:\n  total_frames: 450000\n")
+    (train / ".hydra" / "overrides.yaml").write_text("- experiment=paper\n")
+    torch.save({"frames": 35000, "agent": {"episodes": 116}, "wall_s": 7000.0}, train / "checkpoints" / "last.pt")
+    page = results_page(_comparison(tmp_path / "eval"), training=train, out=tmp_path / "site" / "results.md")
+    text = page.read_text()
+    assert "vpp-train experiment=paper" in text
+    assert "35000 (stopped there: the run's budget was 450000" in text
+    assert "- episodes: 116" in text and "- wall time (h): 1.94" in text
+    assert "- frames per second (collection and learning): 5.0" in text  # its frames over its wall time

@@ -125,7 +125,8 @@ def _budget(run_dir: Path) -> int | None:
 
 def _training(run_dir: Path) -> list[str]:
     """Frames, episodes, wall time and rate of a training run: from its ``summary.json``
-    when it finished, else from its last checkpoint and its logged frames per second."""
+    when it finished, else from its last checkpoint (the rate: its frames over its training
+    wall time; the logged frames per second where the checkpoint has no wall time)."""
     if (run_dir / "summary.json").is_file():
         facts = _read(run_dir / "summary.json")
     else:
@@ -136,7 +137,9 @@ def _training(run_dir: Path) -> list[str]:
             raise ValueError(f"results page: {run_dir} has neither summary.json nor {checkpoint}")
         facts = checkpoint_info(checkpoint)
         fps_log = run_dir / "train" / "scalars" / "fps.csv"
-        if fps_log.is_file() and fps_log.read_text().strip():
+        if facts.get("frames") and facts.get("wall_s"):  # the whole run's rate, over resumed parts too
+            facts["fps"] = facts["frames"] / facts["wall_s"]
+        elif fps_log.is_file() and fps_log.read_text().strip():
             facts["fps"] = float(fps_log.read_text().strip().splitlines()[-1].split(",")[-1])
     finished = (run_dir / "summary.json").is_file()
     budget = _budget(run_dir)
