@@ -2,7 +2,8 @@
 
 - ``pycon`` blocks (``>>>`` examples) run as doctests, their printed output checked; the
   blocks of one page share a namespace, in page order.
-- ``python`` blocks execute (a page's blocks in one namespace).
+- ``python`` blocks are only snippet includes of tutorial files (those run in
+  tests/docs/test_tutorials.py); examples are written as ``pycon``.
 - Every ``vpp-train``, ``vpp-eval`` and ``vpp-demo`` command in a ``bash`` block is
   composed with Hydra (a sweep's first value for ``-m`` commands) and checked as the app
   checks it at start, so a renamed group, option or key fails here. Commands are not run:
@@ -66,12 +67,9 @@ def test_pycon_examples(page, tmp_path, monkeypatch):
     assert runner.failures == 0, f"{runner.failures} example(s) on {page} failed (see the output above)"
 
 
-@pytest.mark.parametrize("page", sorted(_pages("python")))
-def test_python_blocks(page, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    namespace: dict = {}
-    for code in _pages("python")[page]:
-        exec(compile(code, page, "exec"), namespace)  # our own docs' code
+def test_python_examples_are_pycon_so_their_output_is_checked():
+    plain = sorted({page for page, _ in _blocks("python")})
+    assert not plain, f"write these pages' Python examples as ```pycon (>>> lines with their output): {plain}"
 
 
 def _first_of_sweeps(words: list[str]) -> list[str]:
