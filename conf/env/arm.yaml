@@ -1,6 +1,6 @@
 # The robot-arm env (vpp.make_arm_env, PyBullet): a Franka Panda on a pole among four
 # plants, two with 7 fruits each, an RGB-D camera at the tool. Its scene and camera are
-# under `arm` (vpp.envs.ArmConfig); the scene and sensor groups do not apply.
+# under `arm` (vpp.envs.arm.ArmConfig); the scene and sensor groups do not apply.
 type: arm
 num_envs: 1
 max_steps: 300          # step budget (truncation); the time budget is arm.time_budget
