@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import doctest
-import os
 import re
 import shlex
 from pathlib import Path
@@ -104,8 +103,10 @@ def test_commands_compose(page, words):
     GlobalHydra.instance().clear()
     with initialize_config_module(config_module="vpp.conf", version_base="1.3"):
         cfg = compose(config_name=APPS[words[0]], overrides=overrides, return_hydra_config=True)
+    # the checks each app makes at start; each raises on a bad value
     if words[0] == "vpp-train":
         validate(cfg)
     elif words[0] == "vpp-eval":
-        _policies(cfg), _epsilons(cfg), _plant_counts(cfg)
-    assert os.fspath(page)
+        _policies(cfg)
+        _epsilons(cfg)
+        _plant_counts(cfg)

@@ -296,31 +296,25 @@ class ArmSim:
         joints = list(range(_ARM_JOINTS))
         forces = [lim[2] for lim in self.limits]
         gains = [self.position_gain] * _ARM_JOINTS
-        steps = max(1, math.ceil(duration / self.time_step))
-        velocity = ((goal - start) / (steps * self.time_step)).tolist()
-        self.set_joints(start)  # at rest where the trajectory begins
-        for k in range(1, steps + 1):
-            setpoint = (start + (goal - start) * (k / steps)).tolist()
+
+        def command(positions: list[float], velocities: list[float]) -> None:
             c.setJointMotorControlArray(
                 self.arm,
                 joints,
                 pybullet.POSITION_CONTROL,
-                targetPositions=setpoint,
-                targetVelocities=velocity,
+                targetPositions=positions,
+                targetVelocities=velocities,
                 forces=forces,
                 positionGains=gains,
             )
+
+        steps = max(1, math.ceil(duration / self.time_step))
+        velocity = ((goal - start) / (steps * self.time_step)).tolist()
+        self.set_joints(start)  # at rest where the trajectory begins
+        for k in range(1, steps + 1):
+            command((start + (goal - start) * (k / steps)).tolist(), velocity)
             c.stepSimulation()
-        hold = [0.0] * _ARM_JOINTS
-        c.setJointMotorControlArray(
-            self.arm,
-            joints,
-            pybullet.POSITION_CONTROL,
-            targetPositions=goal.tolist(),
-            targetVelocities=hold,
-            forces=forces,
-            positionGains=gains,
-        )
+        command(goal.tolist(), [0.0] * _ARM_JOINTS)  # hold the goal
         settle = 0
         while np.max(np.abs(np.array(self.joints()) - goal)) > 1e-3 and settle < round(0.5 / self.time_step):
             c.stepSimulation()

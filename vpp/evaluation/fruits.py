@@ -41,7 +41,20 @@ from vpp.scene.templates import Fruit
 from vpp.world.grid import GridGeometry
 from vpp.world.labels import Label
 
-__all__ = ["FruitMatch", "RoiCluster", "covered_volume", "fruit_metrics", "match_fruits", "roi_clusters", "roi_keys"]
+__all__ = [
+    "FRUIT_KEYS",
+    "FruitMatch",
+    "RoiCluster",
+    "covered_volume",
+    "fruit_metrics",
+    "match_fruits",
+    "roi_clusters",
+    "roi_keys",
+]
+
+#: The fruit metrics the evaluation records per step: ``fruit_`` + a key of
+#: :func:`fruit_metrics` (the arm env's runs).
+FRUIT_KEYS = ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys")
 
 
 @dataclass(frozen=True)

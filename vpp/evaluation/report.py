@@ -28,6 +28,8 @@ import shlex
 import shutil
 from pathlib import Path
 
+from vpp.evaluation.fruits import FRUIT_KEYS
+
 __all__ = ["PAPER_COMPARISON", "PAPER_GENERALISATION", "results_page"]
 
 #: The paper's P3D comparison (30 episodes of 400 steps, epsilon 0.15): ROI, occupied coverage.
@@ -127,7 +129,8 @@ def _training(run_dir: Path) -> list[str]:
     """Frames, episodes, wall time and rate of a training run: from its ``summary.json``
     when it finished, else from its last checkpoint (the rate: its frames over its training
     wall time; the logged frames per second where the checkpoint has no wall time)."""
-    if (run_dir / "summary.json").is_file():
+    finished = (run_dir / "summary.json").is_file()
+    if finished:
         facts = _read(run_dir / "summary.json")
     else:
         from vpp.agents.checkpoint import checkpoint_info
@@ -141,7 +144,6 @@ def _training(run_dir: Path) -> list[str]:
             facts["fps"] = facts["frames"] / facts["wall_s"]
         elif fps_log.is_file() and fps_log.read_text().strip():
             facts["fps"] = float(fps_log.read_text().strip().splitlines()[-1].split(",")[-1])
-    finished = (run_dir / "summary.json").is_file()
     budget = _budget(run_dir)
     frames = facts.get("frames")
     if not finished and budget:
@@ -170,7 +172,7 @@ def _arm(summary: dict) -> list[str]:
     for label, s in summary["policies"].items():
         cells = [
             f"{s[k]:.3f} ± {s[k + '_ci']:.3f}" if k != "fruit_true_roi_keys" else f"{s[k]:.0f} ± {s[k + '_ci']:.0f}"
-            for k in ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys")
+            for k in FRUIT_KEYS
         ]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {s['sim_time']:.0f} | {s['collisions']:.0f} |")
     return lines

@@ -22,10 +22,13 @@ from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
 from vpp.envs.p3d import COVERAGE_KEYS
-from vpp.evaluation.fruits import fruit_metrics
+from vpp.evaluation.fruits import FRUIT_KEYS, fruit_metrics
 from vpp.evaluation.metrics import area_under_curve, mean_ci
 
 __all__ = ["run_episodes", "summarise", "write_results"]
+
+#: What the arm env adds to the records: its clock and the fruit metrics.
+_ARM_KEYS = ("sim_time", *FRUIT_KEYS)
 
 
 class _Timed:
@@ -106,10 +109,11 @@ def run_episodes(
     out["pose"] = pose
     if "sim_time" in nxt.keys():  # noqa: SIM118 (a TensorDict has no `in`)
         out["sim_time"] = nxt["sim_time"].squeeze(-1).cpu().double()
-    for key in ("covered_volume", "roi_percentage", "true_roi_keys"):
-        if fruit_steps:
-            per_step = [[step[b][key] for b in range(len(step))] for step in fruit_steps]
-            out[f"fruit_{key}"] = torch.tensor(per_step, dtype=torch.float64).T[:, : pose.shape[1]]
+    if fruit_steps:
+        for key in FRUIT_KEYS:
+            metric = key.removeprefix("fruit_")
+            values = [[metrics[metric] for metrics in step] for step in fruit_steps]  # (steps, envs)
+            out[key] = torch.tensor(values, dtype=torch.float64).T[:, : pose.shape[1]]
     # After a termination the env is done; hold the last values (no auto-reset here).
     done = nxt["done"].squeeze(-1).cpu()
     ended = (torch.cumsum(done.long(), dim=1) - done.long()) > 0
@@ -118,7 +122,7 @@ def run_episodes(
     # The clock and the fruit metrics hold their values from the episode's last step (the
     # arm env's time budget ends an episode while the others play on).
     last = torch.where(done.any(dim=1), done.long().argmax(dim=1), done.shape[1] - 1)
-    for key in ("sim_time", "fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys"):
+    for key in _ARM_KEYS:
         if key in out:
             held = out[key].gather(1, last[:, None]).expand_as(out[key])
             out[key] = torch.where(ended, held, out[key])
@@ -143,7 +147,7 @@ def summarise(records: Mapping[str, torch.Tensor]) -> dict[str, float]:
         mean, half = mean_ci(area_under_curve(records[key]))
         summary[f"{name}_auc"], summary[f"{name}_auc_ci"] = mean, half
         summary[f"{name}_coverage_all"] = mean_ci(records[key.removesuffix("_observable")][:, -1])[0]
-    for key in ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys", "sim_time"):
+    for key in _ARM_KEYS:
         if key in records:
             summary[key], summary[f"{key}_ci"] = mean_ci(records[key][:, -1])
     summary["collisions"] = mean_ci(records["collision"].sum(1).double())[0]
@@ -160,8 +164,7 @@ def write_results(out_dir: str | Path, results: Mapping[str, Mapping[str, torch.
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     columns = [*COVERAGE_KEYS, "new_free", "collision", "path_length", "decision_ms"]
-    optional = ("sim_time", "fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys")
-    columns += [k for k in optional if all(k in r for r in results.values())]
+    columns += [k for k in _ARM_KEYS if all(k in r for r in results.values())]
     with open(out_dir / "steps.csv", "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["policy", "episode", "step", *columns])
