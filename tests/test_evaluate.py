@@ -60,6 +60,10 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     ckpt = run_dir / "checkpoints" / "last.pt"
     summary = run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=[0,0.15]"), tmp_path / "eval")
     assert list(summary["policies"]) == ["learned", "learned (eps 0.15)"]
+    # the same P3D checkpoint drives the robot arm: the same network inputs, the same actions
+    arm = ["env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "episodes=1", "steps=3"]
+    on_arm = run(_cfg("policy=learned", f"checkpoint={ckpt}", *arm), tmp_path / "arm")
+    assert list(on_arm["policies"]) == ["learned"] and "fruit_covered_volume" in on_arm["policies"]["learned"]
     # the generalisation study: the same policy on scenes of 1 and 2 plants, one table
     study = run(_cfg("policy=[learned,random]", f"checkpoint={ckpt}", "plants=[1,2]"), tmp_path / "study")
     assert set(study["generalisation"]) == {"learned", "random"}
