@@ -60,10 +60,18 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     ckpt = run_dir / "checkpoints" / "last.pt"
     summary = run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=[0,0.15]"), tmp_path / "eval")
     assert list(summary["policies"]) == ["learned", "learned (eps 0.15)"]
+    # masked: only actions that change the pose, so the env refuses nothing
+    both = ("policy=learned", f"checkpoint={ckpt}", "action_mask=[false,true]", "epsilon=[0,0.15]", "steps=12")
+    masked = run(_cfg(*both), tmp_path / "masked")
+    expected = ["learned", "learned, masked", "learned (eps 0.15)", "learned (eps 0.15), masked"]
+    assert list(masked["policies"]) == expected
+    assert masked["policies"]["learned, masked"]["collisions"] == 0
     # the same P3D checkpoint drives the robot arm: the same network inputs, the same actions
     arm = ["env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "episodes=1", "steps=3"]
     on_arm = run(_cfg("policy=learned", f"checkpoint={ckpt}", *arm), tmp_path / "arm")
     assert list(on_arm["policies"]) == ["learned"] and "fruit_covered_volume" in on_arm["policies"]["learned"]
+    with pytest.raises(ValueError, match="has no 'action_mask'"):
+        run(_cfg("policy=learned", f"checkpoint={ckpt}", "action_mask=true", *arm), tmp_path / "arm_masked")
     # the generalisation study: the same policy on scenes of 1 and 2 plants, one table
     study = run(_cfg("policy=[learned,random]", f"checkpoint={ckpt}", "plants=[1,2]"), tmp_path / "study")
     assert set(study["generalisation"]) == {"learned", "random"}
@@ -76,6 +84,8 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     table = (tmp_path / "study" / "generalisation.md").read_text()
     with pytest.raises(ValueError, match="plants"):
         run(_cfg("policy=random", "plants=[0]"), tmp_path / "bad")
+    with pytest.raises(ValueError, match="action_mask"):
+        run(_cfg("policy=learned", f"checkpoint={ckpt}", "action_mask=sometimes"), tmp_path / "bad")
     with pytest.raises(ValueError, match="epsilon"):
         run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=[0,1.5]"), tmp_path / "bad")
     # the docs' Results page from these runs: the numbers and the commands that made them

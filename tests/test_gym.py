@@ -43,3 +43,19 @@ def test_same_seed_same_episode_and_bad_input():
         env.step(10)
     with pytest.raises(ValueError, match="num_envs"):
         P3DGymEnv(num_envs=2)
+
+
+def test_action_masks_name_the_moves_the_env_would_refuse():
+    env = P3DGymEnv(scene=TINY)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.action_masks()
+    _, info = env.reset(seed=0)
+    np.testing.assert_array_equal(info["action_mask"], env.action_masks())
+    # walk forward until the wall: the last refused step is the one the mask had ruled out
+    for _ in range(20):
+        allowed = env.action_masks().copy()
+        _, _, _, _, info = env.step(0)
+        assert info["collision"] == (not allowed[0])
+        if info["collision"]:
+            break
+    assert info["collision"] and not env.action_masks()[0] and env.action_masks()[8]

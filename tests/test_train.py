@@ -115,6 +115,22 @@ def test_n_step_training_runs(tmp_path):
     assert summary["frames"] == 60 and "loss" in summary
 
 
+def _stored_transitions(run_dir: Path) -> dict[str, torch.Tensor]:
+    """The replay buffer's filled rows, from a checkpoint written with ``save_buffer``."""
+    storage = torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["buffer"]["_storage"]
+    return {k: v[: storage["_len"]] for k, v in storage["_storage"].items()}
+
+
+def test_masked_training_acts_only_among_actions_that_change_the_pose(tmp_path):
+    overrides = ("train.total_frames=80", "eval.steps=4", "train.save_buffer=true", "env.max_steps=40")
+    run(_cfg("agent.action_mask=true", *overrides), tmp_path)
+    stored = _stored_transitions(tmp_path)
+    assert not stored["action_mask"].all()  # the walk met refused moves, so the check below bites
+    taken_allowed = stored["action_mask"].gather(-1, stored["action"].unsqueeze(-1))
+    assert taken_allowed.all()
+    assert stored["next.action_mask"].shape == stored["action_mask"].shape  # for the target's argmax
+
+
 @pytest.mark.parametrize("launcher", ["local_parallel", "slurm"])
 def test_launcher_configs_compose(launcher):
     with initialize_config_module("vpp.conf", version_base="1.3"):

@@ -35,7 +35,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDict
 from tqdm.auto import tqdm
 
-from vpp.agents import DQNAgent, DQNConfig, with_epsilon
+from vpp.agents import ACTION_MASK_KEY, DQNAgent, DQNConfig, with_epsilon
 from vpp.agents.baselines import BASELINES, make_policy
 from vpp.evaluation.runner import run_episodes, write_results
 from vpp.train import env_from_config, qnet_from_config
@@ -50,16 +50,27 @@ def _env(cfg: DictConfig):
     )
 
 
-def learned_policy(checkpoint: str | Path, env, epsilon: float = 0.0, device: str = "cpu"):
-    """The Q-network of a ``vpp-train`` checkpoint as a policy (greedy, or epsilon-greedy)."""
+def learned_policy(
+    checkpoint: str | Path, env, epsilon: float = 0.0, device: str = "cpu", action_mask: bool | None = None
+):
+    """The Q-network of a ``vpp-train`` checkpoint as a policy (greedy, or epsilon-greedy).
+
+    ``action_mask``: choose only among the actions the env's ``action_mask`` allows (those
+    that change the pose); ``None`` keeps what the run trained with (``agent.action_mask``).
+    """
     path = Path(checkpoint)
     run_config = path.parent.parent / ".hydra" / "config.yaml"
     if not path.is_file():
         raise ValueError(f"checkpoint {path} does not exist")
     if not run_config.is_file():
         raise ValueError(f"no training config beside the checkpoint (expected {run_config})")
-    qnet = qnet_from_config(OmegaConf.load(run_config).network, env)
-    agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, DQNConfig(), device=device)
+    trained = OmegaConf.load(run_config)
+    if action_mask is None:
+        action_mask = bool(trained.get("agent", {}).get("action_mask", False))
+    if action_mask and ACTION_MASK_KEY not in env.observation_spec.keys():  # noqa: SIM118 (a spec, not a dict)
+        raise ValueError(f"action_mask=true: this env ({type(env.base_env).__name__}) has no {ACTION_MASK_KEY!r}")
+    qnet = qnet_from_config(trained.network, env)
+    agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, DQNConfig(action_mask=action_mask), device=device)
     state = torch.load(path, map_location=device, weights_only=False)
     agent.loss.load_state_dict(state["agent"]["loss"])
     return agent.actor if epsilon <= 0 else with_epsilon(agent, epsilon)
@@ -73,6 +84,14 @@ def _epsilons(cfg: DictConfig) -> list[float]:
     values = [float(e) for e in _as_list(cfg.epsilon)]
     if not values or any(not 0 <= e <= 1 for e in values):
         raise ValueError(f"epsilon: each value must lie in [0, 1], got {cfg.epsilon}")
+    return values
+
+
+def _masks(cfg: DictConfig) -> list[bool | None]:
+    """``action_mask``: null (as trained), a bool, or a list of them (each is evaluated)."""
+    values = _as_list(cfg.get("action_mask", None))
+    if not values or any(v is not None and not isinstance(v, bool) for v in values):
+        raise ValueError(f"action_mask: each value must be true, false or null, got {cfg.get('action_mask')}")
     return values
 
 
@@ -103,13 +122,14 @@ def _is_arm(cfg: DictConfig) -> bool:
 
 
 def _instances(cfg: DictConfig, name: str):
-    """``(label, env, policy)`` for one policy name: one per epsilon for ``learned``; each
-    on a fresh env from the seed (so on the same episodes)."""
+    """``(label, env, policy)`` for one policy name: one per epsilon and action mask for
+    ``learned``; each on a fresh env from the seed (so on the same episodes)."""
     if name == "learned":
         for eps in _epsilons(cfg):
-            env = _env(cfg)
-            label = "learned" if eps <= 0 else f"learned (eps {eps:g})"
-            yield label, env, learned_policy(cfg.checkpoint, env, eps, cfg.device)
+            for mask in _masks(cfg):
+                env = _env(cfg)
+                label = ("learned" if eps <= 0 else f"learned (eps {eps:g})") + (", masked" if mask else "")
+                yield label, env, learned_policy(cfg.checkpoint, env, eps, cfg.device, mask)
         return
     env = _env(cfg)
     chosen = cfg.baselines.get(name)
@@ -126,7 +146,7 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
     if _plant_counts(cfg) is not None:
         return generalisation(cfg, out_dir, command)
     names = _policies(cfg)
-    _epsilons(cfg)
+    _epsilons(cfg), _masks(cfg)
     results, first_env = {}, None
     for name in tqdm(names, desc="policies", disable=len(names) == 1):
         for label, env, policy in _instances(cfg, name):

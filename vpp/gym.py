@@ -11,14 +11,16 @@
 >>> obs["observation_map"].shape, obs["pose_history"].shape
 ((20, 18, 36), (5, 6))
 >>> obs, reward, terminated, truncated, info = env.step(0)
->>> sorted(info)[:2]
-['collision', 'coverage_occupied']
+>>> sorted(info)[:3]
+['action_mask', 'collision', 'coverage_occupied']
 
 Observations are the two network inputs as numpy arrays: ``observation_map``
 ``(4 D, H, W)`` shares in [0, 1] and ``pose_history`` ``(N, 6)``. ``info`` holds the
-step's coverage (``coverage_roi``, ``coverage_roi_observable``, ...), the new-cell counts
-and ``collision``. Episodes end with ``terminated`` (every observable ROI cell found) or
-``truncated`` (``max_steps``, 300 by default), as in the TorchRL env.
+step's coverage (``coverage_roi``, ``coverage_roi_observable``, ...), the new-cell counts,
+``collision`` and ``action_mask`` (which actions would change the pose; also
+:meth:`P3DGymEnv.action_masks`, the method sb3-contrib's ``MaskablePPO`` calls).
+Episodes end with ``terminated`` (every observable ROI cell found) or ``truncated``
+(``max_steps``, 300 by default), as in the TorchRL env.
 
 TorchRL's own ``EnvBase.register_gym`` wraps unbatched envs and passes every output key
 as an observation (batch dimension included), which gymnasium's checker rejects for this
@@ -85,7 +87,14 @@ class P3DGymEnv(gymnasium.Env):
     def _info(td) -> dict[str, Any]:
         info: dict[str, Any] = {f"coverage_{k}": float(v[0]) for k, v in td["coverage"].items()}
         info.update({k: td[k][0].item() for k in _INFO_KEYS})
+        info["action_mask"] = td["action_mask"][0].cpu().numpy()
         return info
+
+    def action_masks(self) -> np.ndarray:
+        """``(A,)`` bool: the actions that would change the pose from the current state."""
+        if self._td is None:
+            raise RuntimeError("call reset() before action_masks()")
+        return self._td["action_mask"][0].cpu().numpy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

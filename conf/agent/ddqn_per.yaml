@@ -25,3 +25,4 @@ hard_every: 1000
 updates_per_frame: 1.0       # gradient steps per environment-step
 grad_clip: 10.0
 n_steps: 1                   # n-step returns (TorchRL MultiStepTransform); 1 = TD(0)
+action_mask: false           # act only among actions that change the pose (the env's action_mask)

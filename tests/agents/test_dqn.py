@@ -176,3 +176,28 @@ def test_checkpoint_round_trip_with_buffer_and_a_truncated_file(tmp_path):
     broken.write_bytes(path.read_bytes()[:100])
     with pytest.raises(ValueError, match=r"broken\.pt"):
         load_checkpoint(broken, _agent())
+
+
+def test_an_action_mask_binds_the_greedy_choice_the_exploration_and_the_double_q_target():
+    agent = _agent(action_mask=True, eps_start=1.0, eps_end=1.0)
+    assert agent.observation_keys == ["state", "action_mask"]
+    online = agent.loss.value_network_params
+    target = agent.loss.target_value_network_params
+    online["module", "0", "module", "table"].data.copy_(torch.tensor([[3.0, 1.0], [5.0, 1.0], [0.0, 0.0]]))
+    target["module", "0", "module", "table"].data.copy_(torch.tensor([[0.0, 0.0], [2.0, 7.0], [0.0, 0.0]]))
+    only_1 = torch.tensor([False, True])
+    obs = TensorDict({"state": torch.eye(3)[[0, 0, 0, 0]], "action_mask": only_1.expand(4, 2)}, batch_size=[4])
+    # greedy: action 0 has the larger Q-value in state 0, but it is masked out
+    assert agent.actor(obs.clone())["action"].tolist() == [1, 1, 1, 1]
+    # exploration at epsilon 1 draws among the allowed actions only
+    for _ in range(10):
+        assert agent.policy(obs.clone())["action"].tolist() == [1, 1, 1, 1]
+    # target: the online argmax over the *allowed* next actions (1, not 0), valued by the
+    # target network: 1 + 0.5 * 7 (unmasked it would be 1 + 0.5 * 2)
+    step = _transition(0, 1, 1.0, 1)
+    step["action_mask"] = only_1
+    step["next", "action_mask"] = only_1
+    batch = torch.stack([step])
+    agent.loss(batch)
+    q_taken = 1.0  # Q_online(s0, a1)
+    assert batch["td_error"].sqrt().item() == pytest.approx(1 + 0.5 * 7 - q_taken)

@@ -6,6 +6,8 @@ import math
 
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
@@ -95,6 +97,40 @@ def test_blocked_moves_report_collision_and_keep_the_pose():
     before = env.pose.clone()
     out = env.step(TensorDict({"action": torch.tensor([0])}, batch_size=[1]))["next"]
     assert bool(out["collision"]) and torch.equal(env.pose, before)
+
+
+_MASK_ENV = P3DEnv(num_envs=1, scene=TINY, seed=0)
+_MASK_ENV.reset()
+_PITCH_LIMIT = math.radians(60.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    x=st.floats(0.0, 1.2),
+    y=st.floats(0.0, 1.2),
+    z=st.floats(0.0, 0.8),
+    yaw=st.floats(-math.pi, math.pi),
+    pitch=st.sampled_from([-_PITCH_LIMIT, 0.0, 0.3, _PITCH_LIMIT]),
+)
+def test_the_action_mask_says_which_actions_change_the_pose(x, y, z, yaw, pitch):
+    """``action_mask[a]`` is True exactly when stepping ``a`` moves or turns the camera:
+    refused moves (walls, plant boxes) and a pitch turn at the limit are False."""
+    env = _MASK_ENV
+    pose = torch.tensor([[x, y, z, yaw, pitch, 0.0]], dtype=torch.float64)
+    env.pose[:] = pose
+    mask = env.executable_actions()[0]
+    for action in range(len(env.actions)):
+        env.pose[:] = pose
+        out = env.step(TensorDict({"action": torch.tensor([action])}, batch_size=[1]))["next"]
+        changed = not torch.equal(env.pose, pose)
+        assert bool(mask[action]) == changed, (env.actions.names[action], pose.tolist())
+        # the step's own mask is the one of the pose it ends in
+        assert torch.equal(out["action_mask"], env.executable_actions())
+    assert mask[8] and mask[9]  # yaw always turns
+    if pitch == _PITCH_LIMIT:
+        assert not mask[7]  # pitch_down is at its limit
+    if pitch == -_PITCH_LIMIT:
+        assert not mask[6]
 
 
 def test_truncation_is_not_termination():

@@ -2,10 +2,11 @@
 training loop, and the learning-free policies (random, perimeter, greedy gain, rvp)."""
 
 from vpp.agents.baselines import BASELINES, GreedyGainPolicy, PerimeterPolicy, RandomPolicy, make_policy
-from vpp.agents.dqn import DQNAgent, DQNConfig, with_epsilon
+from vpp.agents.dqn import ACTION_MASK_KEY, DQNAgent, DQNConfig, with_epsilon
 from vpp.agents.sampling_planner import RoiSamplingPlanner
 
 __all__ = [
+    "ACTION_MASK_KEY",
     "BASELINES",
     "DQNAgent",
     "DQNConfig",

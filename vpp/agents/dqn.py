@@ -40,7 +40,10 @@ from torchrl.envs import MultiStepTransform
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
-__all__ = ["DQNAgent", "DQNConfig", "with_epsilon"]
+__all__ = ["ACTION_MASK_KEY", "DQNAgent", "DQNConfig", "with_epsilon"]
+
+#: The observation key of the allowed actions ``(..., A)`` (bool), TorchRL's convention.
+ACTION_MASK_KEY = "action_mask"
 
 
 @dataclass
@@ -67,6 +70,10 @@ class DQNConfig:
         updates_per_frame: gradient steps per collected environment-step.
         grad_clip: max gradient norm (``None``: no clipping).
         n_steps: n-step returns (TorchRL's ``MultiStepTransform``); 1 is plain TD(0).
+        action_mask: act only among the actions the env's ``action_mask`` allows (the
+            P3D env's: those that change the pose). The greedy choice, the exploration's
+            random choice and the double-Q target's argmax all respect it; the replay
+            buffer then keeps the mask with each observation.
     """
 
     gamma: float = 0.99
@@ -95,6 +102,7 @@ class DQNConfig:
     updates_per_frame: float = 1.0
     grad_clip: float | None = 10.0
     n_steps: int = 1
+    action_mask: bool = False
 
     def __post_init__(self) -> None:
         checks = {
@@ -142,13 +150,17 @@ class DQNAgent:
         # Per-sample spec: the env's is batched (shape (B,)), the actor's is one action.
         spec = Categorical(int(action_spec.space.n), dtype=action_spec.dtype, device=self.device)
         module = TensorDictModule(qnet.to(self.device), in_keys=list(in_keys), out_keys=["action_value"])
-        self.actor = QValueActor(module, spec=spec, action_space="categorical")
+        mask_key = ACTION_MASK_KEY if config.action_mask else None
+        #: What the policy reads from an observation: the network's inputs, and the mask.
+        self.observation_keys = [*in_keys, *([mask_key] if mask_key else [])]
+        self.actor = QValueActor(module, spec=spec, action_space="categorical", action_mask_key=mask_key)
         self.exploration = EGreedyModule(
             spec,
             eps_init=config.eps_start,
             eps_end=config.eps_end,
             annealing_num_steps=config.eps_frames,
             device=self.device,
+            action_mask_key=mask_key,
         )
         self.policy = TensorDictSequential(self.actor, self.exploration)
         self.loss = DQNLoss(
@@ -292,5 +304,8 @@ def with_epsilon(agent: DQNAgent, epsilon: float) -> TensorDictSequential:
     A greedy policy can lock into a loop (a refused move repeated forever); a little noise
     gets it out.
     """
-    noise = EGreedyModule(agent.exploration.spec, eps_init=epsilon, eps_end=epsilon, device=agent.device)
+    mask_key = ACTION_MASK_KEY if agent.config.action_mask else None
+    noise = EGreedyModule(
+        agent.exploration.spec.clone(), eps_init=epsilon, eps_end=epsilon, device=agent.device, action_mask_key=mask_key
+    )
     return TensorDictSequential(agent.actor, noise)

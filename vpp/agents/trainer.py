@@ -94,7 +94,7 @@ def train(
         summary["wall_s"] = wall_before
         return summary
     B = int(env.batch_size[0]) if env.batch_size else 1
-    keep = transition_keys(in_keys)
+    keep = transition_keys(list(dict.fromkeys([*in_keys, *agent.observation_keys])))
     collector = Collector(env, agent.policy, frames_per_batch=B, total_frames=remaining)
     bar = tqdm(total=config.total_frames, initial=frames, disable=not config.progress, unit="frame")
     recent_cov: list[float] = []

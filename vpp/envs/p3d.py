@@ -160,6 +160,10 @@ class P3DEnv(EnvBase):
             new_occupied=count.clone(),
             new_free=count.clone(),
             collision=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
+            # Which actions would be executed from the current pose (rotations always;
+            # moves that stay in the workspace and out of the plant boxes). TorchRL's
+            # QValueActor and EGreedyModule read it with ``action_mask_key="action_mask"``.
+            action_mask=Categorical(2, shape=(*B, len(self.actions)), dtype=torch.bool, device=dev),
             coverage=Composite(
                 {k: Bounded(0.0, 1.0, shape=(*B, 1), dtype=torch.float32, device=dev) for k in COVERAGE_KEYS},
                 shape=B,
@@ -292,6 +296,24 @@ class P3DEnv(EnvBase):
         in_box = ((position[:, None] >= boxes[:, :, 0]) & (position[:, None] <= boxes[:, :, 1])).all(-1)
         return inside & ~in_box.any(-1)
 
+    def executable_actions(self) -> torch.Tensor:
+        """``(B, A)`` bool: which actions would change the camera pose from here.
+
+        ``False`` for a move the env would refuse (out of the workspace, into a plant
+        box) and for a pitch turn already at the pitch limit; both leave the camera
+        where it is, which is how a greedy policy gets stuck. A yaw turn always
+        changes the pose, so every row allows something.
+        """
+        B, A = self.batch_size[0], len(self.actions)
+        every = torch.arange(A, device=self.device).repeat(B)
+        start = self.pose.repeat_interleave(A, 0)
+        candidate = self.actions.apply(start, every)
+        env_of = torch.arange(B, device=self.device).repeat_interleave(A)
+        is_move = self.actions.is_move(every)
+        moves = is_move & self.move_allowed(candidate[:, :3], env_of)
+        turns = ~is_move & (candidate != start).any(-1)
+        return (moves | turns).reshape(B, A)
+
     def _scan(self, belief: BeliefMap, pose: torch.Tensor, rows: torch.Tensor | None) -> None:
         """One frame per row of ``belief``; records the new-cell counts of those rows."""
         if self.belief_mode == "ideal":
@@ -373,6 +395,7 @@ class P3DEnv(EnvBase):
             {
                 "pose": self.pose.to(torch.float32),
                 **{k: v.clone() for k, v in self._last.items()},
+                "action_mask": self.executable_actions(),
                 "coverage": TensorDict(ratios, batch_size=B),
                 "reward": torch.zeros(*B, 1, dtype=torch.float32, device=self.device),
                 "done": done.clone(),
