@@ -15,9 +15,16 @@ episodes (the scenes and starts of ``vpp-eval`` with the same seed):
   a refused move should lose by;
 - ``q_gap_median``: the median gap between the best and the second-best Q-value, and
   ``q_gap_below_margin``: the share of steps where that gap is below the 1 % margin;
+- ``revisit_share``: the share of steps that end in a pose (position and angles) the
+  episode has been in before, refused moves included: every kind of loop, also the ones
+  an action mask does not stop (turning back and forth, a square walk);
+- ``idle_share``: the share of steps that find no new cell at all;
 - ``roi_coverage``: the final ROI coverage of the observable cells, mean over episodes.
 
-    python benchmarks/greedy_loops.py RUN_DIR/checkpoints/last.pt [--episodes 4] [--steps 400]
+``--action-mask`` evaluates the policy choosing only among the actions the env's
+``action_mask`` allows (those that change the pose), as ``vpp-eval action_mask=true``.
+
+    python benchmarks/greedy_loops.py RUN_DIR/checkpoints/last.pt [--episodes 4] [--steps 400] [--action-mask]
 """
 
 from __future__ import annotations
@@ -33,10 +40,20 @@ from vpp.evaluate import learned_policy
 from vpp.train import env_from_config
 
 
-def measure(checkpoint: Path, episodes: int, steps: int, seed: int) -> dict:
+def _revisits(pose: torch.Tensor) -> torch.Tensor:
+    """``(B, T)`` bool: the pose after step t equals one after an earlier step (or the start)."""
+    position, angles = pose[..., :3], pose[..., 3:]
+    near = (position[:, :, None] - position[:, None, :]).norm(dim=-1) < 1e-3
+    turn = angles[:, :, None] - angles[:, None, :]
+    near &= torch.atan2(turn.sin(), turn.cos()).abs().amax(-1) < 1e-3  # angles wrap at +-pi
+    earlier = torch.ones(pose.shape[1], pose.shape[1], dtype=torch.bool).tril(-1)
+    return (near & earlier).any(-1)[:, 1:]
+
+
+def measure(checkpoint: Path, episodes: int, steps: int, seed: int, action_mask: bool = False) -> dict:
     cfg = OmegaConf.load(checkpoint.parent.parent / ".hydra" / "config.yaml")
     env = env_from_config(cfg, num_envs=episodes, max_steps=steps, scene_pool=None, seed=seed)
-    policy = learned_policy(checkpoint, env)
+    policy = learned_policy(checkpoint, env, action_mask=action_mask)
     with torch.no_grad():
         td = env.rollout(steps, policy=policy, break_when_any_done=False)
     env.close()
@@ -48,8 +65,12 @@ def measure(checkpoint: Path, episodes: int, steps: int, seed: int) -> dict:
     top2 = q.topk(2, dim=-1).values
     gap = top2[..., 0] - top2[..., 1]
     margin = (1 - float(cfg.agent.gamma)) * top2[..., 0].abs()
+    # the start pose, then the pose after each step
+    poses = torch.cat([td["pose"][:, :1], td["next", "pose"]], 1).double()
+    new_cells = sum(td["next", k].reshape(q.shape[:2]) for k in ("new_roi", "new_occupied", "new_free"))
     return {
         "checkpoint": str(checkpoint),
+        "action_mask": action_mask,
         "episodes": episodes,
         "steps": steps,
         "refused_share": round(float(refused.float().mean()), 3),
@@ -57,6 +78,8 @@ def measure(checkpoint: Path, episodes: int, steps: int, seed: int) -> dict:
         "one_percent_of_q": round(float(margin.median()), 4),
         "q_gap_median": round(float(gap.median()), 4),
         "q_gap_below_margin": round(float((gap < margin).float().mean()), 3),
+        "revisit_share": round(float(_revisits(poses).float().mean()), 3),
+        "idle_share": round(float((new_cells == 0).float().mean()), 3),
         "roi_coverage": round(float(td["next", "coverage", "roi_observable"][:, -1].mean()), 3),
     }
 
@@ -67,8 +90,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=4)
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--action-mask", action="store_true", help="act only among actions that change the pose")
     args = parser.parse_args()
-    print(json.dumps(measure(args.checkpoint, args.episodes, args.steps, args.seed)))
+    print(json.dumps(measure(args.checkpoint, args.episodes, args.steps, args.seed, args.action_mask)))
 
 
 if __name__ == "__main__":

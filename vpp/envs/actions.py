@@ -36,7 +36,7 @@ looks along its +x, positive pitch looks down). Pitch is clamped to
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -169,6 +169,34 @@ class ActionSet:
         out[:, 4] = out[:, 4].clamp(-self.pitch_limit, self.pitch_limit)
         out[:, 5] = _wrap(out[:, 5])
         return out
+
+    def changes_pose(
+        self, pose: torch.Tensor, move_allowed: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+    ) -> torch.Tensor:
+        """``(B, A)`` bool: which actions would change ``pose`` ``(B, 6)``.
+
+        ``move_allowed(positions (K, 3), env_index (K,))`` is the env's check of a move's
+        end; a move it refuses is ``False``, and so is a turn the pitch clamp cancels.
+
+        A camera 1 m up, pitched down to the limit, under a ceiling at 1.1 m: backward and
+        up would rise through it, and pitch_down can go no further.
+
+        >>> actions = ActionSet.standard()
+        >>> looking_down = torch.tensor([[0.0, 0.0, 1.0, 0.0, actions.pitch_limit, 0.0]])
+        >>> below_ceiling = lambda position, env_index: position[:, 2] < 1.1
+        >>> mask = actions.changes_pose(looking_down, below_ceiling)[0]
+        >>> [name for name, ok in zip(actions.names, mask) if not ok]
+        ['backward', 'up', 'pitch_down']
+        """
+        B, A = pose.shape[0], len(self)
+        every = torch.arange(A, device=pose.device).repeat(B)
+        start = pose.repeat_interleave(A, 0)
+        candidate = self.apply(start, every)
+        env_of = torch.arange(B, device=pose.device).repeat_interleave(A)
+        is_move = self.is_move(every)
+        moves = is_move & move_allowed(candidate[:, :3], env_of)
+        turns = ~is_move & (candidate != start).any(-1)
+        return (moves | turns).reshape(B, A)
 
     def pose_delta(self, before: torch.Tensor, after: torch.Tensor) -> torch.Tensor:
         """The pose change ``(B, 6)`` in units of one step, in the heading frame of ``before``.

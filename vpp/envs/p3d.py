@@ -304,15 +304,7 @@ class P3DEnv(EnvBase):
         where it is, which is how a greedy policy gets stuck. A yaw turn always
         changes the pose, so every row allows something.
         """
-        B, A = self.batch_size[0], len(self.actions)
-        every = torch.arange(A, device=self.device).repeat(B)
-        start = self.pose.repeat_interleave(A, 0)
-        candidate = self.actions.apply(start, every)
-        env_of = torch.arange(B, device=self.device).repeat_interleave(A)
-        is_move = self.actions.is_move(every)
-        moves = is_move & self.move_allowed(candidate[:, :3], env_of)
-        turns = ~is_move & (candidate != start).any(-1)
-        return (moves | turns).reshape(B, A)
+        return self.actions.changes_pose(self.pose, self.move_allowed)
 
     def _scan(self, belief: BeliefMap, pose: torch.Tensor, rows: torch.Tensor | None) -> None:
         """One frame per row of ``belief``; records the new-cell counts of those rows."""
