@@ -72,6 +72,9 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     assert list(on_arm["policies"]) == ["learned"] and "fruit_covered_volume" in on_arm["policies"]["learned"]
     with pytest.raises(ValueError, match="has no 'action_mask'"):
         run(_cfg("policy=learned", f"checkpoint={ckpt}", "action_mask=true", *arm), tmp_path / "arm_masked")
+    masked_arm = (*arm, "env.arm.action_mask=true", "action_mask=true")
+    on_arm = run(_cfg("policy=learned", f"checkpoint={ckpt}", *masked_arm), tmp_path / "arm_masked")
+    assert on_arm["policies"]["learned, masked"]["collisions"] == 0  # the exact mask: nothing refused
     # the generalisation study: the same policy on scenes of 1 and 2 plants, one table
     study = run(_cfg("policy=[learned,random]", f"checkpoint={ckpt}", "plants=[1,2]"), tmp_path / "study")
     assert set(study["generalisation"]) == {"learned", "random"}

@@ -23,6 +23,7 @@ arm:
   roi_erosion: 0
   sensing: raycast      # or render (getCameraImage)
   control: position     # joint control in the stepped physics, or teleport (joints set at once)
+  action_mask: false    # write action_mask (exact: one IK solve and path check per action per step)
 observation_map:
   azimuth_bins: 36
   polar_bins: 18

@@ -227,3 +227,20 @@ def test_a_loaded_plant_stands_among_the_procedural_ones(vg07_6):
     assert [p.name for p in scene.plants][::2] == [plant.name, plant.name]  # sources in turn
     assert sum(f.plant in (0, 2) for f in scene.fruits) == 2 * len(plant.fruits)  # it keeps its own fruits
     assert not any(f.plant == 3 for f in scene.fruits)  # beyond fruit_plants: a procedural plant without
+
+
+def test_the_exact_action_mask_predicts_each_refusal():
+    """With ``action_mask``, a masked-out action is refused and an allowed one runs."""
+    env = ArmEnv(num_envs=1, config=ArmConfig(resolution=0.04, image=(16, 12), action_mask=True))
+    check_env_specs(env)
+    td = env.reset()
+    refused = 0
+    for action in [0] * 12 + [4] * 8:  # forward until the arm's reach ends, then up
+        allowed = bool(td["action_mask"][0, action])
+        td["action"] = torch.tensor([action])
+        td = env.step(td)["next"]
+        assert bool(td["collision"]) == (not allowed), (action, env.pose.tolist())
+        refused += not allowed
+    assert refused > 0  # the walk met refusals, so the check above bit
+    assert td["action_mask"][0, 8:].all()  # yaw turns stay reachable here
+    env.close()

@@ -80,6 +80,9 @@ class ArmConfig:
             (``getCameraImage``; see :meth:`~vpp.envs.arm_sim.ArmSim.render`).
         control: ``"position"`` (joint control: the motors track each move's joint
             trajectory in the stepped physics) or ``"teleport"`` (joints set at once).
+        action_mask: write ``action_mask`` (which actions would change the pose), found
+            by the same inverse-kinematics solve and contact checks the move would run,
+            for every action after every step: exact, and about 5 ms per action.
         plants: the plant sources, in turn (as :class:`~vpp.scene.SceneConfig`'s: preset
             names, :class:`~vpp.scene.plants.PlantParams`, or loaded
             :class:`~vpp.scene.templates.PlantTemplate` such as VG07_6 at the world's
@@ -107,6 +110,7 @@ class ArmConfig:
     roi_erosion: int = 0
     sensing: str = "raycast"
     control: str = "position"
+    action_mask: bool = False
     start_distance: float = 0.5
     start_height: float = 0.45
     start_pitch_deg: float = 17.0
@@ -224,6 +228,11 @@ class ArmEnv(EnvBase):
             new_occupied=count.clone(),
             new_free=count.clone(),
             collision=Categorical(2, shape=(*B, 1), dtype=torch.bool),
+            **(
+                {"action_mask": Categorical(2, shape=(*B, len(self.actions)), dtype=torch.bool)}
+                if self.config.action_mask
+                else {}
+            ),
             sim_time=Unbounded(shape=(*B, 1), dtype=torch.float32),
             coverage=Composite(
                 {k: Bounded(0.0, 1.0, shape=(*B, 1), dtype=torch.float32) for k in COVERAGE_KEYS}, shape=B
@@ -352,6 +361,7 @@ class ArmEnv(EnvBase):
             {
                 "pose": self.pose.float(),
                 **{k: v.clone() for k, v in self._last.items()},
+                **({"action_mask": self.executable_actions()} if self.config.action_mask else {}),
                 "sim_time": self.clock.float(),
                 "coverage": TensorDict(ratios, batch_size=B),
                 "reward": torch.zeros(*B, 1),
@@ -362,6 +372,22 @@ class ArmEnv(EnvBase):
             batch_size=B,
         )
         out.set_non_tensor("belief", self.belief)
+        return out
+
+    def executable_actions(self) -> torch.Tensor:
+        """``(B, A)`` bool: which actions the arm would execute, and so change the pose.
+
+        Each candidate goes through :meth:`ArmSim.check_move` (inverse kinematics, contact
+        at the end and on the joint path) from the arm's current joints: one solve per
+        action. A turn the pitch clamp cancels is ``False``.
+        """
+        B, A = self.batch_size[0], len(self.actions)
+        every = torch.arange(A)
+        out = torch.zeros(B, A, dtype=torch.bool)
+        for b, sim in enumerate(self.sims):
+            candidate = self.actions.apply(self.pose[b].expand(A, 6), every)
+            changes = (candidate != self.pose[b]).any(-1)
+            out[b] = torch.tensor([bool(changes[a]) and not sim.check_move(candidate[a].numpy()) for a in range(A)])
         return out
 
     def move_allowed(self, position: torch.Tensor, env_index: torch.Tensor | None = None) -> torch.Tensor:

@@ -321,12 +321,10 @@ class ArmSim:
             settle += 1
         return (steps + settle) * self.time_step
 
-    def move_camera(self, target: np.ndarray, teleport: bool = False) -> MoveResult:
-        """Move the tool to camera pose ``target`` if the arm can reach it without contact.
-
-        ``teleport`` sets the joints whatever :attr:`control` says (placing the arm at an
-        episode's start, which costs no episode time).
-        """
+    def _plan(self, target: np.ndarray, check_path: bool) -> tuple[np.ndarray, np.ndarray, str]:
+        """The IK solution for camera pose ``target`` and the checks of a move to it:
+        ``(start joints, goal joints, reason)``, ``reason`` empty when the move may run.
+        Leaves the joints at the goal (or wherever a failed check left them)."""
         start = np.array(self.joints())
         rotation = camera_rotation(target[3:6]) @ _TOOL_IN_CAMERA
         quaternion = _quaternion(rotation)
@@ -337,8 +335,27 @@ class ArmSim:
             reason = f"unreachable (off by {error * 100:.1f} cm, {math.degrees(angle):.1f} deg)"
         elif self._touching():
             reason = "contact"
-        elif not teleport and not self._path_clear(start, goal):
+        elif check_path and not self._path_clear(start, goal):
             reason = "contact on the way"
+        return start, goal, reason
+
+    def check_move(self, target: np.ndarray) -> str:
+        """Why a move to camera pose ``target`` would be refused, or ``""`` if it would run.
+
+        The same solve and checks as :meth:`move_camera` (the path check included), from
+        the same joints, so the answer is the move's; the arm is left where it was.
+        """
+        start, _, reason = self._plan(target, check_path=True)
+        self.set_joints(start)
+        return reason
+
+    def move_camera(self, target: np.ndarray, teleport: bool = False) -> MoveResult:
+        """Move the tool to camera pose ``target`` if the arm can reach it without contact.
+
+        ``teleport`` sets the joints whatever :attr:`control` says (placing the arm at an
+        episode's start, which costs no episode time).
+        """
+        start, goal, reason = self._plan(target, check_path=not teleport)
         if reason:
             self.set_joints(start)
             return MoveResult(False, 0.0, reason)
