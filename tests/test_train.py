@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import torch
 from hydra import compose, initialize_config_module
+from omegaconf import OmegaConf
 
 from vpp.train import run
 
@@ -129,6 +130,16 @@ def test_masked_training_acts_only_among_actions_that_change_the_pose(tmp_path):
     taken_allowed = stored["action_mask"].gather(-1, stored["action"].unsqueeze(-1))
     assert taken_allowed.all()
     assert stored["next.action_mask"].shape == stored["action_mask"].shape  # for the target's argmax
+    # evaluated with vpp-eval's default (action_mask: null), the checkpoint acts as it trained
+    from vpp.evaluate import learned_policy
+    from vpp.train import env_from_config
+
+    cfg = _cfg("agent.action_mask=true")
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    env = env_from_config(cfg, num_envs=1, max_steps=4, scene_pool=None, seed=0)
+    assert "action_mask" in learned_policy(tmp_path / "checkpoints" / "last.pt", env).in_keys
+    assert "action_mask" not in learned_policy(tmp_path / "checkpoints" / "last.pt", env, action_mask=False).in_keys
 
 
 @pytest.mark.parametrize("launcher", ["local_parallel", "slurm"])
