@@ -21,6 +21,12 @@ env:
   num_envs: 4
   scene_pool: 16       # the short run reuses 16 layouts (observability is cached per layout)
 
+agent:
+  # The short run acts only among the actions that change the pose (the env's action_mask):
+  # at 6,000 frames its greedy policy found 0.275 of the ROI against 0.046 unmasked (eval
+  # seed 1000; docs: networks and learning). experiment=paper keeps the reference's false.
+  action_mask: true
+
 reward:
   # The paper's weights give rewards of 1e3 to 1e4 per step; scaled down for the learner.
   # At the same 6,000 frames its training episodes found 0.50-0.74 of the ROI against

@@ -52,7 +52,8 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     from vpp.train import run as train
 
     with initialize_config_module("vpp.conf", version_base="1.3"):
-        train_cfg = compose("train", overrides=["experiment=smoke", "train.total_frames=40", "eval.steps=3"])
+        unmasked = ["experiment=smoke", "train.total_frames=40", "eval.steps=3", "agent.action_mask=false"]
+        train_cfg = compose("train", overrides=unmasked)
     run_dir = tmp_path / "train"
     (run_dir / ".hydra").mkdir(parents=True)
     (run_dir / ".hydra" / "config.yaml").write_text(__import__("omegaconf").OmegaConf.to_yaml(train_cfg))

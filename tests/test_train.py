@@ -140,6 +140,14 @@ def test_masked_training_acts_only_among_actions_that_change_the_pose(tmp_path):
     env = env_from_config(cfg, num_envs=1, max_steps=4, scene_pool=None, seed=0)
     assert "action_mask" in learned_policy(tmp_path / "checkpoints" / "last.pt", env).in_keys
     assert "action_mask" not in learned_policy(tmp_path / "checkpoints" / "last.pt", env, action_mask=False).in_keys
+    # in the arm env, which offers no mask unless asked to, it acts unmasked and says so
+    import vpp
+    from vpp.evaluate import resolve_action_mask
+
+    arm = vpp.make_arm_env(num_envs=1, arm={"resolution": 0.04, "image": [16, 12]}, max_steps=2)
+    with pytest.warns(UserWarning, match="acts unmasked"):
+        assert not resolve_action_mask(tmp_path / "checkpoints" / "last.pt", arm)
+    arm.close()
 
 
 @pytest.mark.parametrize("launcher", ["local_parallel", "slurm"])

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import shlex
+import warnings
 from pathlib import Path
 
 import hydra
@@ -50,28 +51,52 @@ def _env(cfg: DictConfig):
     )
 
 
-def learned_policy(
-    checkpoint: str | Path, env, epsilon: float = 0.0, device: str = "cpu", action_mask: bool | None = None
-):
-    """The Q-network of a ``vpp-train`` checkpoint as a policy (greedy, or epsilon-greedy).
-
-    ``action_mask``: choose only among the actions the env's ``action_mask`` allows (those
-    that change the pose); ``None`` keeps what the run trained with (``agent.action_mask``).
-    """
+def _run_config(checkpoint: str | Path) -> DictConfig:
+    """The training config saved beside a ``vpp-train`` checkpoint (``<run>/.hydra/``)."""
     path = Path(checkpoint)
     run_config = path.parent.parent / ".hydra" / "config.yaml"
     if not path.is_file():
         raise ValueError(f"checkpoint {path} does not exist")
     if not run_config.is_file():
         raise ValueError(f"no training config beside the checkpoint (expected {run_config})")
-    trained = OmegaConf.load(run_config)
-    if action_mask is None:
-        action_mask = bool(trained.get("agent", {}).get("action_mask", False))
-    if action_mask and ACTION_MASK_KEY not in env.observation_spec.keys():  # noqa: SIM118 (a spec, not a dict)
-        raise ValueError(f"action_mask=true: this env ({type(env.base_env).__name__}) has no {ACTION_MASK_KEY!r}")
+    return OmegaConf.load(run_config)
+
+
+def resolve_action_mask(checkpoint: str | Path, env, requested: bool | None = None) -> bool:
+    """Whether the learned policy acts masked in ``env``.
+
+    ``requested`` true needs the env's ``action_mask`` (a clear error otherwise); false is
+    false; ``None`` is what the run trained with (``agent.action_mask``), where the env
+    offers a mask: a masked P3D checkpoint in the arm env without ``env.arm.action_mask``
+    runs unmasked, with a warning.
+    """
+    has_mask = ACTION_MASK_KEY in env.observation_spec.keys()  # noqa: SIM118 (a spec, not a dict)
+    name = type(getattr(env, "base_env", env)).__name__
+    if requested is None:
+        trained = bool(_run_config(checkpoint).get("agent", {}).get("action_mask", False))
+        if trained and not has_mask:
+            message = f"{checkpoint} trained with the action mask; {name} has none, so it acts unmasked"
+            warnings.warn(message, stacklevel=2)
+        return trained and has_mask
+    if requested and not has_mask:
+        raise ValueError(f"action_mask=true: this env ({name}) has no {ACTION_MASK_KEY!r}")
+    return bool(requested)
+
+
+def learned_policy(
+    checkpoint: str | Path, env, epsilon: float = 0.0, device: str = "cpu", action_mask: bool | None = None
+):
+    """The Q-network of a ``vpp-train`` checkpoint as a policy (greedy, or epsilon-greedy).
+
+    ``action_mask``: choose only among the actions the env's ``action_mask`` allows (those
+    that change the pose); ``None`` keeps what the run trained with (see
+    :func:`resolve_action_mask`).
+    """
+    trained = _run_config(checkpoint)
+    masked = resolve_action_mask(checkpoint, env, action_mask)
     qnet = qnet_from_config(trained.network, env)
-    agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, DQNConfig(action_mask=action_mask), device=device)
-    state = torch.load(path, map_location=device, weights_only=False)
+    agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, DQNConfig(action_mask=masked), device=device)
+    state = torch.load(checkpoint, map_location=device, weights_only=False)
     agent.loss.load_state_dict(state["agent"]["loss"])
     return agent.actor if epsilon <= 0 else with_epsilon(agent, epsilon)
 
@@ -126,8 +151,9 @@ def _instances(cfg: DictConfig, name: str):
     ``learned``; each on a fresh env from the seed (so on the same episodes)."""
     if name == "learned":
         for eps in _epsilons(cfg):
-            for mask in _masks(cfg):
+            for requested in _masks(cfg):
                 env = _env(cfg)
+                mask = resolve_action_mask(cfg.checkpoint, env, requested)
                 label = ("learned" if eps <= 0 else f"learned (eps {eps:g})") + (", masked" if mask else "")
                 yield label, env, learned_policy(cfg.checkpoint, env, eps, cfg.device, mask)
         return

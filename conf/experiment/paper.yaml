@@ -7,6 +7,8 @@ env:
   max_steps: 300
   scene_pool: null
 seed: 100
+agent:
+  action_mask: false  # the reference does not mask refused moves
 train:
   total_frames: 450000
   checkpoint_every: 10000

@@ -61,7 +61,8 @@ def test_train_and_evaluate(tmp_path):
     work, output = _run("train_and_evaluate", tmp_path)
     assert (work / "runs/train/checkpoints/last.pt").is_file()
     summary = json.loads((work / "runs/eval/summary.json").read_text())
-    assert set(summary["policies"]) == {"learned", "learned (eps 0.15)", "random", "perimeter", "greedy_gain", "rvp"}
+    labels = {label.removesuffix(", masked") for label in summary["policies"]}  # smoke trains masked, paper not
+    assert labels == {"learned", "learned (eps 0.15)", "random", "perimeter", "greedy_gain", "rvp"}
     for name in ("results.md", "steps.csv", "coverage.png", "trajectory.png", "observation_map.png"):
         assert (work / "runs/eval" / name).is_file(), name
     assert "rvp" in output  # the script prints the results table
