@@ -302,7 +302,7 @@ def with_epsilon(agent: DQNAgent, epsilon: float) -> TensorDictSequential:
     """The agent's greedy actor with a fixed exploration rate (the paper evaluated with 0.15).
 
     A greedy policy can lock into a loop (a refused move repeated forever); a little noise
-    gets it out.
+    gets it out, as does the action mask (``DQNConfig.action_mask``) for that kind of loop.
     """
     mask_key = ACTION_MASK_KEY if agent.config.action_mask else None
     noise = EGreedyModule(

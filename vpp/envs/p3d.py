@@ -160,9 +160,8 @@ class P3DEnv(EnvBase):
             new_occupied=count.clone(),
             new_free=count.clone(),
             collision=Categorical(2, shape=(*B, 1), dtype=torch.bool, device=dev),
-            # Which actions would be executed from the current pose (rotations always;
-            # moves that stay in the workspace and out of the plant boxes). TorchRL's
-            # QValueActor and EGreedyModule read it with ``action_mask_key="action_mask"``.
+            # Which actions would change the pose from here (see executable_actions).
+            # TorchRL's QValueActor and EGreedyModule read it with action_mask_key.
             action_mask=Categorical(2, shape=(*B, len(self.actions)), dtype=torch.bool, device=dev),
             coverage=Composite(
                 {k: Bounded(0.0, 1.0, shape=(*B, 1), dtype=torch.float32, device=dev) for k in COVERAGE_KEYS},
