@@ -103,6 +103,8 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     assert "`vpp-eval`" in text and "frames (environment steps): 40" in text
     assert (tmp_path / "site" / "images" / "results" / "coverage.png").stat().st_size > 5_000
     assert "| policy | 1 plant | 2 plants |" in table and "| learned |" in table
+    masked_page = results_page(tmp_path / "masked", out=tmp_path / "site" / "masked.md").read_text()
+    assert "| learned (eps 0.15), masked |" in masked_page and "*masked*: the same network" in masked_page
 
 
 def test_vpp_eval_runs_in_the_robot_arm_env(tmp_path):

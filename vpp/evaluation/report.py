@@ -38,6 +38,12 @@ PAPER_COMPARISON = {"learned": (0.73, 0.85), "perimeter": (0.40, 0.55), "random"
 PAPER_GENERALISATION = {2: 0.745, 4: 0.726, 6: 0.722, 8: 0.675}
 
 
+MASKED_NOTE = (
+    "*masked*: the same network choosing only among the actions that change the pose (`action_mask=true`; "
+    "see [action masks](concepts/learning.md#action-masks)). The paper's agent did not mask."
+)
+
+
 def _read(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
@@ -77,6 +83,8 @@ def _comparison(summary: dict) -> list[str]:
             f"{s['occupied_coverage']:.3f} ± {s['occupied_coverage_ci']:.3f} | {s['roi_auc']:.3f} | "
             f"{s['collisions']:.1f} | {s['path_length_m']:.1f} | {s['decision_ms']:.1f} | {_paper(label)} |"
         )
+    if any(label.endswith(", masked") for label in summary["policies"]):
+        lines += ["", MASKED_NOTE]
     return lines
 
 
@@ -175,6 +183,8 @@ def _arm(summary: dict) -> list[str]:
             for k in FRUIT_KEYS
         ]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {s['sim_time']:.0f} | {s['collisions']:.0f} |")
+    if any(label.endswith(", masked") for label in summary["policies"]):
+        lines += ["", MASKED_NOTE]
     return lines
 
 
