@@ -67,6 +67,12 @@ def test_learned_policy_from_a_training_checkpoint(tmp_path):
     expected = ["learned", "learned, masked", "learned (eps 0.15)", "learned (eps 0.15), masked"]
     assert list(masked["policies"]) == expected
     assert masked["policies"]["learned, masked"]["collisions"] == 0
+    # the epsilon-greedy noise is the seed's too: the same figures whatever ran before
+    alone = run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=0.15", "steps=12"), tmp_path / "alone")
+    key = "learned (eps 0.15)"
+    timing = ("decision_ms", "decision_ms_ci")
+    same = [k for k in masked["policies"][key] if k not in timing]
+    assert same and all(alone["policies"][key][k] == masked["policies"][key][k] for k in same)
     # the same P3D checkpoint drives the robot arm: the same network inputs, the same actions
     arm = ["env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "episodes=1", "steps=3"]
     on_arm = run(_cfg("policy=learned", f"checkpoint={ckpt}", *arm), tmp_path / "arm")

@@ -176,6 +176,9 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
     results, first_env = {}, None
     for name in tqdm(names, desc="policies", disable=len(names) == 1):
         for label, env, policy in _instances(cfg, name):
+            # TorchRL's epsilon-greedy draws from torch's global generator: seeded per
+            # policy, its noise does not depend on which policies ran before it.
+            torch.manual_seed(int(cfg.seed))
             results[label] = run_episodes(
                 env, policy, int(cfg.steps), progress=bool(cfg.progress), label=label, fruits=_is_arm(cfg)
             )
