@@ -33,20 +33,33 @@ def plot_coverage_curves(
         path: write a PNG there.
         title: the figure's title.
     """
-    fig = Figure(figsize=(10, 4))
+    fig = Figure(figsize=(10, 4.6 + 0.25 * ((len(curves) + 3) // 4)))
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(_PANELS))
+    finals: dict[str, list[str]] = {name: [] for name in curves}
     for ax, (key, label) in zip(axes, _PANELS, strict=True):
         for name, by_key in curves.items():
             values = by_key[key].to(torch.float64)
-            _mean_band(ax, torch.arange(1, values.shape[1] + 1), values, name, clamp=(0.0, 1.0))
+            final = _mean_band(ax, torch.arange(1, values.shape[1] + 1), values, name, clamp=(0.0, 1.0))
+            finals[name].append(f"{final:.2f}")
         ax.set_ylim(0, 1)
-        _label(ax, "step", label)
-    return _finish(fig, title, path)
+        _label(ax, "step", label, legend=False)
+    # One legend under both panels (inside, the rising curves of many policies hide it):
+    # each policy with its final ROI / occupied coverage.
+    handles = axes[0].get_lines()
+    names = [f"{name} ({' / '.join(values)})" for name, values in finals.items()]
+    fig.legend(handles, names, loc="lower center", ncol=min(4, len(names)), fontsize="small", frameon=False)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0.07 * ((len(names) + 3) // 4), 1, 1))
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
 
 
-def _mean_band(ax, x: torch.Tensor, values: torch.Tensor, name: str, clamp: tuple[float, float] | None = None) -> None:
-    """The mean over episodes ``(episodes, len(x))`` and its 95 % band (clipped to ``clamp``)."""
+def _mean_band(ax, x: torch.Tensor, values: torch.Tensor, name: str, clamp: tuple[float, float] | None = None) -> float:
+    """The mean over episodes ``(episodes, len(x))`` and its 95 % band (clipped to
+    ``clamp``); returns the last mean."""
     mean = values.mean(0)
     half = 1.96 * values.std(0, unbiased=values.shape[0] > 1) / max(1, values.shape[0]) ** 0.5
     low, high = mean - half, mean + half
@@ -54,13 +67,15 @@ def _mean_band(ax, x: torch.Tensor, values: torch.Tensor, name: str, clamp: tupl
         low, high = low.clamp(*clamp), high.clamp(*clamp)
     ax.plot(x, mean, label=f"{name} ({float(mean[-1]):.2f})")
     ax.fill_between(x, low, high, alpha=0.2)
+    return float(mean[-1])
 
 
-def _label(ax, xlabel: str, ylabel: str) -> None:
+def _label(ax, xlabel: str, ylabel: str, legend: bool = True) -> None:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    if legend:
+        ax.legend(loc="lower right")
 
 
 def _finish(fig: Figure, title: str | None, path: str | Path | None) -> Figure:
