@@ -26,6 +26,7 @@ import argparse
 import json
 import shlex
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 
 from vpp.evaluation.fruits import FRUIT_KEYS
@@ -165,6 +166,25 @@ def _training(run_dir: Path) -> list[str]:
     return [f"`{_command(run_dir, 'vpp-train')}`", "", *[f"- {k}: {v}" for k, v in rows.items() if v is not None]]
 
 
+def _merged(runs: list[tuple[Path, dict]]) -> dict:
+    """One summary from several ``vpp-eval`` runs of the same episodes (say, a new
+    checkpoint beside baselines run before): their policies in order, their commands
+    joined; a later run's policy replaces an earlier one's of the same label (a new
+    checkpoint over the old). Runs whose episodes, steps or seed differ are refused,
+    naming both."""
+    (first_dir, first), *rest = runs
+    same = ("episodes", "steps", "seed")
+    policies, commands = dict(first["policies"]), [first["meta"].get("command", "vpp-eval")]
+    for run_dir, summary in rest:
+        if any(summary["meta"].get(k) != first["meta"].get(k) for k in same):
+            mine = {k: summary["meta"].get(k) for k in same}
+            theirs = {k: first["meta"].get(k) for k in same}
+            raise ValueError(f"results page: {run_dir} ran other episodes ({mine}) than {first_dir} ({theirs})")
+        policies.update(summary["policies"])
+        commands.append(summary["meta"].get("command", "vpp-eval"))
+    return {"meta": {**first["meta"], "command": "`, `".join(commands)}, "policies": policies}
+
+
 def _arm(summary: dict) -> list[str]:
     meta = summary["meta"]
     lines = [
@@ -203,10 +223,14 @@ def results_page(
     study: str | Path | None = None,
     training: str | Path | None = None,
     out: str | Path = "docs/results.md",
-    arm: str | Path | None = None,
+    arm: str | Path | Sequence[str | Path] | None = None,
 ) -> Path:
     """Write the Results page from a comparison run (and a generalisation study, the
     training run of the learned policy, and an arm-env run); copies their plots beside it.
+
+    ``arm`` may be several runs of the same trials (a new checkpoint's run beside the
+    baselines' earlier one): their tables are joined; the fruit plot is the first run's,
+    and its caption names the policies it shows.
 
     Raises:
         ValueError: naming the file, when a run directory lacks its results.
@@ -232,15 +256,18 @@ def results_page(
         lines += ["## Generalisation to other plant counts (the paper's Table I)", ""]
         lines += [*_generalisation(_read(Path(study) / "generalisation.json")), ""]
     if arm is not None:
+        arms = [Path(arm)] if isinstance(arm, str | Path) else [Path(a) for a in arm]
         lines += [
             "## The robot-arm experiment (the paper's Fig. 7b-d)",
             "",
-            *_arm(_read(Path(arm) / "summary.json")),
+            *_arm(_merged([(a, _read(a / "summary.json")) for a in arms])),
             "",
         ]
-        link = _copy_plot(Path(arm) / "fruits.png", out, "fruits.png")
+        link = _copy_plot(arms[0] / "fruits.png", out, "fruits.png")
         if link:
-            lines += [f"![Fruit metrics against simulated time, mean over trials with 95 % bands]({link})", ""]
+            shown = ", ".join(_read(arms[0] / "summary.json")["policies"])
+            caption = f"Fruit metrics against simulated time ({shown}), mean over trials with 95 % bands"
+            lines += [f"![{caption}]({link})", ""]
     out.write_text("\n".join(lines))
     return out
 
@@ -250,7 +277,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("comparison", help="a vpp-eval run directory (summary.json, coverage.png)")
     parser.add_argument("--study", help="a vpp-eval plants=[...] run directory (generalisation.json)")
     parser.add_argument("--training", help="the vpp-train run directory of the learned policy (summary.json)")
-    parser.add_argument("--arm", help="a vpp-eval env=arm run directory (summary.json, fruits.png)")
+    parser.add_argument(
+        "--arm", nargs="+", help="vpp-eval env=arm run directories of the same trials (summary.json, fruits.png)"
+    )
     parser.add_argument("--out", default="docs/results.md")
     args = parser.parse_args(argv)
     print(results_page(args.comparison, args.study, args.training, args.out, args.arm))
