@@ -230,7 +230,7 @@ def results_page(
 
     ``arm`` may be several runs of the same trials (a new checkpoint's run beside the
     baselines' earlier one): their tables are joined; the fruit plot is the first run's,
-    and its caption names the policies it shows.
+    and the page names that run and its policies under it.
 
     Raises:
         ValueError: naming the file, when a run directory lacks its results.
@@ -265,9 +265,12 @@ def results_page(
         ]
         link = _copy_plot(arms[0] / "fruits.png", out, "fruits.png")
         if link:
-            shown = ", ".join(_read(arms[0] / "summary.json")["policies"])
-            caption = f"Fruit metrics against simulated time ({shown}), mean over trials with 95 % bands"
+            first = _read(arms[0] / "summary.json")
+            shown = ", ".join(first["policies"])
+            caption = "Fruit metrics against simulated time, mean over trials with 95 % bands"
             lines += [f"![{caption}]({link})", ""]
+            if len(arms) > 1:  # the plot is one run's: say which
+                lines += [f"The plot shows the first run only ({shown}: `{first['meta'].get('command')}`).", ""]
     out.write_text("\n".join(lines))
     return out
 
