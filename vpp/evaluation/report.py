@@ -45,6 +45,11 @@ MASKED_NOTE = (
 )
 
 
+def _masked_note(policies: dict) -> list[str]:
+    """The lines saying what a ", masked" row is, where a table has one."""
+    return ["", MASKED_NOTE] if any(label.endswith(", masked") for label in policies) else []
+
+
 def _read(path: Path) -> dict:
     try:
         return json.loads(path.read_text())
@@ -84,9 +89,7 @@ def _comparison(summary: dict) -> list[str]:
             f"{s['occupied_coverage']:.3f} ± {s['occupied_coverage_ci']:.3f} | {s['roi_auc']:.3f} | "
             f"{s['collisions']:.1f} | {s['path_length_m']:.1f} | {s['decision_ms']:.1f} | {_paper(label)} |"
         )
-    if any(label.endswith(", masked") for label in summary["policies"]):
-        lines += ["", MASKED_NOTE]
-    return lines
+    return lines + _masked_note(summary["policies"])
 
 
 def _generalisation(study: dict) -> list[str]:
@@ -203,9 +206,7 @@ def _arm(summary: dict) -> list[str]:
             for k in FRUIT_KEYS
         ]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {s['sim_time']:.0f} | {s['collisions']:.0f} |")
-    if any(label.endswith(", masked") for label in summary["policies"]):
-        lines += ["", MASKED_NOTE]
-    return lines
+    return lines + _masked_note(summary["policies"])
 
 
 def _copy_plot(source: Path, out: Path, name: str) -> str | None:
@@ -257,15 +258,11 @@ def results_page(
         lines += [*_generalisation(_read(Path(study) / "generalisation.json")), ""]
     if arm is not None:
         arms = [Path(arm)] if isinstance(arm, str | Path) else [Path(a) for a in arm]
-        lines += [
-            "## The robot-arm experiment (the paper's Fig. 7b-d)",
-            "",
-            *_arm(_merged([(a, _read(a / "summary.json")) for a in arms])),
-            "",
-        ]
+        runs = [(a, _read(a / "summary.json")) for a in arms]
+        lines += ["## The robot-arm experiment (the paper's Fig. 7b-d)", "", *_arm(_merged(runs)), ""]
         link = _copy_plot(arms[0] / "fruits.png", out, "fruits.png")
         if link:
-            first = _read(arms[0] / "summary.json")
+            first = runs[0][1]
             shown = ", ".join(first["policies"])
             caption = "Fruit metrics against simulated time, mean over trials with 95 % bands"
             lines += [f"![{caption}]({link})", ""]

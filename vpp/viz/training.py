@@ -33,7 +33,8 @@ def plot_coverage_curves(
         path: write a PNG there.
         title: the figure's title.
     """
-    fig = Figure(figsize=(10, 4.6 + 0.25 * ((len(curves) + 3) // 4)))
+    legend_rows = (len(curves) + 3) // 4  # four policies per legend row
+    fig = Figure(figsize=(10, 4.6 + 0.25 * legend_rows))
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(_PANELS))
     finals: dict[str, list[str]] = {name: [] for name in curves}
@@ -49,12 +50,7 @@ def plot_coverage_curves(
     handles = axes[0].get_lines()
     names = [f"{name} ({' / '.join(values)})" for name, values in finals.items()]
     fig.legend(handles, names, loc="lower center", ncol=min(4, len(names)), fontsize="small", frameon=False)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.07 * ((len(names) + 3) // 4), 1, 1))
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
+    return _finish(fig, title, path, bottom=0.07 * legend_rows)
 
 
 def _mean_band(ax, x: torch.Tensor, values: torch.Tensor, name: str, clamp: tuple[float, float] | None = None) -> float:
@@ -78,10 +74,11 @@ def _label(ax, xlabel: str, ylabel: str, legend: bool = True) -> None:
         ax.legend(loc="lower right")
 
 
-def _finish(fig: Figure, title: str | None, path: str | Path | None) -> Figure:
+def _finish(fig: Figure, title: str | None, path: str | Path | None, bottom: float = 0.0) -> Figure:
+    """Title, layout (above ``bottom``, a share of the figure left free) and the PNG."""
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, bottom, 1, 1))
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig
