@@ -20,12 +20,24 @@ resume: false          # continue from <run dir>/checkpoints/last.pt (use with h
 env:
   num_envs: 4
   scene_pool: 16       # the short run reuses 16 layouts (observability is cached per layout)
+  observation_map:
+    dtype: uint8       # the replay buffer keeps cell counts: a quarter of the bytes, the same network input
 
 agent:
   # The short run acts only among the actions that change the pose (the env's action_mask):
   # at 6,000 frames its greedy policy found 0.275 of the ROI against 0.046 unmasked (eval
   # seed 1000; docs: networks and learning). experiment=paper keeps the reference's false.
   action_mask: true
+  # The fast training loop (docs: performance, the training loop; experiment=fast is the
+  # same on the paper's task): bfloat16 forward passes, one update of 256 every 16 frames
+  # (16 sampled transitions per frame), with the learning rate and target cadence to match.
+  # experiment=paper restores the reference's learner.
+  precision: bf16
+  batch_size: 256
+  updates_per_frame: 0.0625
+  replay_start: 1000
+  lr: 2.5e-4
+  target_every: 1
 
 reward:
   # The paper's weights give rewards of 1e3 to 1e4 per step; scaled down for the learner.
@@ -39,6 +51,12 @@ train:
   log_every: 200
   save_buffer: false
   progress: true
+  keep_every: null     # also keep checkpoints/frames_<N>.pt every so many frames
+  collector: async     # sync (this process), async (the env in its own process), ray (Ray actors)
+  workers: 1           # env processes (async) or Ray actors (ray)
+  sync_every: 1        # learner updates between weight pushes to the workers
+  threads: null        # learner torch threads (null: default; async: the cores the workers leave)
+  ray_address: null    # collector=ray: a cluster address ("auto"); null starts a local Ray
 
 eval:
   episodes: 4          # one episode per environment, the same scenes for every policy

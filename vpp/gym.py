@@ -38,6 +38,8 @@ from gymnasium import spaces
 from tensordict import TensorDict
 from torchrl.envs.utils import step_mdp
 
+from vpp.transforms.observation_map import shares_from_counts
+
 __all__ = ["ENV_ID", "P3DGymEnv"]
 
 ENV_ID = "vpp/P3D-v0"
@@ -78,8 +80,11 @@ class P3DGymEnv(gymnasium.Env):
 
     @staticmethod
     def _observation(td) -> dict[str, np.ndarray]:
+        obs_map = td["observation_map"][0]
+        if not obs_map.is_floating_point():  # an env with uint8 counts (observation_map.dtype)
+            obs_map = shares_from_counts(obs_map)
         return {
-            "observation_map": td["observation_map"][0].cpu().numpy(),
+            "observation_map": obs_map.cpu().numpy(),
             "pose_history": td["pose_history"][0].cpu().numpy(),
         }
 

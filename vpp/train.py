@@ -16,6 +16,7 @@ run directory: the resolved config (Hydra's ``.hydra/``), the logger's metrics
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -73,6 +74,11 @@ def env_from_config(cfg: DictConfig, **overrides):
     return make_env(scene=cfg.scene, sensor=cfg.sensor, reward=cfg.reward, device=cfg.device, **kwargs)
 
 
+def _env_for_worker(cfg: DictConfig, seed: int):
+    """``env_from_config`` as a worker process calls it (a picklable partial of this)."""
+    return env_from_config(cfg, seed=seed)
+
+
 def qnet_from_config(network: DictConfig, env):
     """The Q-network of a ``network`` config group, shaped for ``env``'s inputs and actions."""
     shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in INPUT_KEYS}
@@ -96,7 +102,17 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     qnet = qnet_from_config(cfg.network, env)
     agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, agent_config, device=cfg.device)
     logger = _logger(cfg, out_dir)
-    summary = train(env, agent, list(qnet.in_keys), train_config, out_dir, logger=logger, resume=bool(cfg.resume))
+    summary = train(
+        env,
+        agent,
+        list(qnet.in_keys),
+        train_config,
+        out_dir,
+        logger=logger,
+        resume=bool(cfg.resume),
+        env_factory=functools.partial(_env_for_worker, cfg),
+        seed=int(cfg.seed),
+    )
     env.close()
 
     # Greedy policy and random policy on the same evaluation scenes and start poses.

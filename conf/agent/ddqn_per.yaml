@@ -26,3 +26,4 @@ updates_per_frame: 1.0       # gradient steps per environment-step
 grad_clip: 10.0
 n_steps: 1                   # n-step returns (TorchRL MultiStepTransform); 1 = TD(0)
 action_mask: false           # act only among actions that change the pose (the env's action_mask)
+precision: fp32              # bf16: the update's forward passes under bfloat16 autocast (fp32 weights, loss, priorities)

@@ -29,6 +29,7 @@ observation_map:
   polar_bins: 18
   segments: 5
   max_distance: 2.0
+  dtype: float32
 visit_map:
   block_cells: 16
   radius: 1

@@ -16,6 +16,7 @@ observation_map:
   polar_bins: 18        # |H|, full half-circle from up to down
   segments: 5           # |D|
   max_distance: 2.0     # d_obs, metres
+  dtype: float32        # uint8: the cell counts instead of their shares (a quarter of the replay memory; same network input)
 visit_map:
   block_cells: 16       # coverage blocks of 16^3 cells
   radius: 1             # 3 x 3 x 3 blocks around the camera are marked each step

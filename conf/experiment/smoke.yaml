@@ -8,11 +8,14 @@ env:
   max_steps: 20
   scene_pool: 2
 agent:
+  batch_size: 16
+  updates_per_frame: 1.0
   replay_start: 32
   capacity: 2000
   eps_frames: 100
   beta_frames: 200
 train:
+  collector: sync      # no worker process to start for a seconds-long run
   total_frames: 120
   checkpoint_every: 40
   log_every: 20

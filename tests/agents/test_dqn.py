@@ -201,3 +201,38 @@ def test_an_action_mask_binds_the_greedy_choice_the_exploration_and_the_double_q
     agent.loss(batch)
     q_taken = 1.0  # Q_online(s0, a1)
     assert batch["td_error"].sqrt().item() == pytest.approx(1 + 0.5 * 7 - q_taken)
+
+
+def test_a_bf16_update_keeps_float32_td_errors_close_to_the_fp32_ones():
+    from vpp.models import build_qnet
+
+    shapes = {"observation_map": (8, 4, 8), "pose_history": (5, 6)}
+    net_spec = {"o": {"conv_channels": [8], "fc": [32]}, "t": {"fc": [16], "lstm_hidden": 16, "out": 16}}
+    torch.manual_seed(0)
+    data = TensorDict(
+        {
+            **{k: torch.rand(16, *s) for k, s in shapes.items()},
+            "action": torch.randint(4, (16,)),
+            "next": {
+                **{k: torch.rand(16, *s) for k, s in shapes.items()},
+                "reward": torch.rand(16, 1),
+                "done": torch.zeros(16, 1, dtype=torch.bool),
+                "terminated": torch.zeros(16, 1, dtype=torch.bool),
+            },
+        },
+        batch_size=[16],
+    )
+    errors = {}
+    for precision in ("fp32", "bf16"):
+        torch.manual_seed(1)
+        net = build_qnet(net_spec, shapes, 4)
+        config = DQNConfig(batch_size=16, replay_start=16, capacity=16, prioritized=False, precision=precision)
+        agent = DQNAgent(net, net.in_keys, Categorical(4, shape=(2,)), config)
+        agent.buffer.extend(data)
+        agent.update()
+        order = agent.last_batch["index"].argsort()
+        errors[precision] = agent.last_batch["td_error"][order]
+    assert errors["bf16"].dtype == torch.float32
+    torch.testing.assert_close(errors["bf16"], errors["fp32"], rtol=0.05, atol=0.01)
+    with pytest.raises(ValueError, match="precision"):
+        DQNConfig(precision="fp16")

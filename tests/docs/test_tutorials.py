@@ -34,7 +34,7 @@ COMMANDS = {
 }
 
 
-def _run(folder: str, tmp_path: Path) -> tuple[Path, str]:
+def _run(folder: str, tmp_path: Path, command: list[str] | None = None) -> tuple[Path, str]:
     work = tmp_path / folder
     shutil.copytree(TUTORIALS / folder, work)
     env = dict(os.environ)
@@ -42,7 +42,8 @@ def _run(folder: str, tmp_path: Path) -> tuple[Path, str]:
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
     env["VPP_DATA"] = str(SHARED_DATA)
     env.setdefault("MPLBACKEND", "Agg")
-    done = subprocess.run(COMMANDS[folder], cwd=work, env=env, capture_output=True, text=True, timeout=900)
+    command = command or COMMANDS[folder]
+    done = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True, timeout=900)
     output = done.stdout + done.stderr
     assert done.returncode == 0, f"tutorial {folder} failed (exit {done.returncode}):\n{output[-4000:]}"
     return work, output
@@ -115,6 +116,15 @@ def test_cluster_and_gpu(tmp_path):
     for job in ("0", "1"):
         assert json.loads((sweep / job / "summary.json").read_text())["frames"] == 60
     assert "frames/s" in output
+
+
+@pytest.mark.slow
+def test_cluster_and_gpu_ray_workers(tmp_path):
+    pytest.importorskip("ray", reason='collector=ray needs the extra: pip install "vpp[ray]"')
+    assert '--8<-- "cluster_and_gpu/ray_cluster.sh"' in (TUTORIALS / "cluster-and-gpu.md").read_text()
+    work, output = _run("cluster_and_gpu", tmp_path, ["bash", "ray_cluster.sh"])
+    assert json.loads((work / "runs/ray_run/summary.json").read_text())["frames"] == 60
+    assert "frames from the Ray workers" in output
 
 
 @pytest.mark.slow

@@ -134,3 +134,32 @@ def test_wrapped_as_tensordict_module_on_the_env():
     qnet = build_qnet(cfg["modules"], shapes, env.action_spec.space.n, head=cfg["head"])
     policy = TensorDictModule(qnet, in_keys=qnet.in_keys, out_keys=["action_value"])
     assert policy(td)["action_value"].shape == (2, NUM_ACTIONS)
+
+
+def test_padding_is_zeros_on_the_polar_axis_and_circular_on_the_azimuth():
+    torch.manual_seed(1)
+    o = OModule(SHAPES["observation_map"])
+    x = torch.rand(2, *SHAPES["observation_map"])
+    reference = x
+    with torch.no_grad():
+        for conv in o.convs:  # the padding written out: wrap the azimuth, then zeros above and below
+            padded = torch.nn.functional.pad(reference, (1, 1, 0, 0), mode="circular")
+            padded = torch.nn.functional.pad(padded, (0, 0, 1, 1))
+            reference = torch.relu(torch.nn.functional.conv2d(padded, conv.weight, conv.bias, stride=conv.stride))
+        torch.testing.assert_close(o.features(x), reference, rtol=1e-5, atol=1e-6)
+
+
+def test_counts_and_shares_give_the_same_q_values_and_bf16_keeps_them_float32():
+    from vpp.transforms import shares_from_counts
+
+    torch.manual_seed(2)
+    qnet = build_qnet({"o": {}, "t": {}}, SHAPES, NUM_ACTIONS)
+    counts = torch.randint(0, 40, (3, *SHAPES["observation_map"]), dtype=torch.uint8)
+    history = torch.randn(3, *SHAPES["pose_history"])
+    with torch.no_grad():
+        exact = qnet(shares_from_counts(counts), history)
+        assert torch.equal(qnet(counts, history), exact)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            mixed = qnet(counts, history)
+    assert mixed.dtype == torch.float32
+    torch.testing.assert_close(mixed, exact, rtol=0.05, atol=2e-3)

@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Composite
 
-from vpp.transforms import ObservationMap, sphere_directions
+from vpp.transforms import ObservationMap, shares_from_counts, sphere_directions
 from vpp.world import BeliefMap, GridGeometry, Label
 from vpp.world.belief import CODE_ZERO, KNOWN_BIT
 
@@ -160,3 +160,27 @@ def test_missing_belief_is_an_error():
     transform = ObservationMap(GEOMETRY)
     with pytest.raises(KeyError, match="belief"):
         transform(TensorDict({"pose": torch.zeros(1, 6)}, batch_size=[1]))
+
+
+def test_uint8_counts_give_the_float_map_exactly_through_shares_from_counts():
+    torch.manual_seed(3)
+    labels = torch.randint(0, 4, (2, *GEOMETRY.shape), dtype=torch.uint8)
+    belief = _belief(labels)
+    belief.world[1, ::3] &= ~KNOWN_BIT  # some unknown cells too
+    pose = _pose((1.003, 1.002, 0.501, 0.3, 0.0, 0.0), (0.41, 1.52, 0.33, -2.0, 0.2, 0.0))
+    shares = _map(belief, pose)
+    counts = _map(belief, pose, dtype="uint8")
+    assert counts.dtype == torch.uint8 and counts.shape == shares.shape
+    assert int(counts.max()) > 1  # real counts, not shares
+    assert torch.equal(shares_from_counts(counts), shares)
+
+
+def test_uint8_map_spec_and_a_segment_too_long_for_a_byte_is_refused():
+    transform = ObservationMap(GEOMETRY, dtype="uint8")
+    spec = transform.transform_observation_spec(Composite(shape=(2,)))["observation_map"]
+    assert spec.dtype == torch.uint8 and spec.shape == (2, 20, 18, 36)
+    fine = GridGeometry((0.0, 0.0, 0.0), 0.002, (10, 10, 10))
+    with pytest.raises(ValueError, match="more than a byte"):
+        ObservationMap(fine, segments=2, max_distance=2.0, dtype="uint8")
+    with pytest.raises(ValueError, match="dtype"):
+        ObservationMap(GEOMETRY, dtype="float16")

@@ -42,6 +42,9 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 __all__ = ["ACTION_MASK_KEY", "DQNAgent", "DQNConfig", "with_epsilon"]
 
+#: ``DQNConfig.precision`` to the autocast dtype of the update's forward passes.
+PRECISIONS: dict[str, torch.dtype | None] = {"fp32": None, "bf16": torch.bfloat16}
+
 #: The observation key of the allowed actions ``(..., A)`` (bool), TorchRL's convention.
 ACTION_MASK_KEY = "action_mask"
 
@@ -67,7 +70,15 @@ class DQNConfig:
             (a copy every ``hard_every`` updates).
         tau, target_every, hard_every: see ``target_update``. The reference moves the
             target by tau 0.01 every 20 updates, a time constant of 2,000 updates.
-        updates_per_frame: gradient steps per collected environment-step.
+        updates_per_frame: gradient steps per collected environment-step; below 1 an
+            update comes every ``1 / updates_per_frame`` frames (the trainer carries the
+            fraction over). ``batch_size * updates_per_frame`` is the replay ratio, the
+            sampled transitions per collected frame (the paper: 32 x 1).
+        precision: ``"fp32"``, or ``"bf16"``: the network's forward passes in the update
+            run under ``torch.autocast`` with bfloat16 (oneDNN/AMX on CPU, tensor cores on
+            CUDA); the weights, the optimiser, the loss, the TD errors and the priorities
+            stay float32 (:class:`~vpp.models.QNetwork` runs its head in float32). Acting
+            stays float32.
         grad_clip: max gradient norm (``None``: no clipping).
         n_steps: n-step returns (TorchRL's ``MultiStepTransform``); 1 is plain TD(0).
         action_mask: act only among the actions the env's ``action_mask`` allows (the
@@ -103,6 +114,7 @@ class DQNConfig:
     grad_clip: float | None = 10.0
     n_steps: int = 1
     action_mask: bool = False
+    precision: str = "fp32"
 
     def __post_init__(self) -> None:
         checks = {
@@ -120,6 +132,7 @@ class DQNConfig:
             "n_steps": self.n_steps >= 1,
             "target_update": self.target_update in ("soft", "hard"),
             "loss_function": self.loss_function in ("smooth_l1", "l2", "l1"),
+            "precision": self.precision in PRECISIONS,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -253,8 +266,10 @@ class DQNAgent:
     def update(self) -> dict[str, float]:
         """One gradient step on a sampled batch; returns the loss and the mean |TD error|."""
         sample = self.buffer.sample().to(self.device)
-        losses = self.loss(sample)
-        loss = losses["loss"]
+        dtype = PRECISIONS[self.config.precision]
+        with torch.autocast(self.device.type, dtype=dtype or torch.float32, enabled=dtype is not None):
+            losses = self.loss(sample)
+        loss = losses["loss"].float()
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.config.grad_clip is not None:
@@ -265,7 +280,7 @@ class DQNAgent:
         # called every target_every updates (the reference's cadence).
         if self.config.target_update == "hard" or self.updates % self.config.target_every == 0:
             self.target_updater.step()
-        td_error = sample.get("td_error").detach().sqrt()  # DQNLoss writes the square
+        td_error = sample.get("td_error").detach().float().sqrt()  # DQNLoss writes the square
         if self.config.prioritized:
             sample.set("td_error", td_error)
             self.buffer.update_tensordict_priority(sample)

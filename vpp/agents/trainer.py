@@ -1,9 +1,25 @@
-"""The training loop: a TorchRL ``Collector`` on the batched env feeding a :class:`DQNAgent`.
+"""The training loop: a TorchRL collector on the batched env feeding a :class:`DQNAgent`.
 
 Each collector batch is one step of every environment (``frames_per_batch = B``). The
 transitions go to the replay buffer (only the network's inputs, the action and what the
 loss needs: never the belief), then ``updates_per_frame * B`` gradient steps follow once
-the buffer holds ``replay_start`` transitions. Metrics go to a TorchRL logger; a
+the buffer holds ``replay_start`` transitions (a fraction is carried to the next batch,
+so ``updates_per_frame = 1/8`` is one update every 8 frames).
+
+Where the env runs is ``TrainConfig.collector``:
+
+- ``"sync"``: TorchRL's ``Collector`` in this process; collecting and learning take turns.
+- ``"async"``: TorchRL's ``AsyncCollector`` (``MultiAsyncCollector`` for ``workers > 1``):
+  the env steps in its own process, on its own core, while this process learns. On the
+  CPU the policy's weights live in shared memory, so the workers act with weights at
+  most a batch or two old; ``sync_every`` adds an explicit push every so many updates.
+- ``"ray"``: TorchRL's ``RayCollector`` (``pip install "vpp[ray]"``): ``workers`` Ray
+  actors, on this machine or on a cluster (``ray_address``), the learner here. Weights
+  are pushed every ``sync_every`` updates.
+
+The two process-based collectors build their env in the worker from ``env_factory``, a
+picklable callable taking ``seed=`` (``functools.partial(vpp.make_env, ...)``); worker
+``i`` gets the seed ``seed + 1000 * i``. Metrics go to a TorchRL logger; a
 checkpoint (:mod:`vpp.agents.checkpoint`) is written atomically every
 ``checkpoint_every`` frames and at the end, and :func:`train` with ``resume=True``
 continues from the last one (the frame count, networks, optimiser, schedules and RNG
@@ -12,6 +28,8 @@ states; episodes in flight when the run stopped start afresh).
 
 from __future__ import annotations
 
+import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -19,14 +37,17 @@ from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.collectors import Collector
+from torchrl.collectors import AsyncCollector, Collector, MultiAsyncCollector
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
 from vpp.agents.checkpoint import checkpoint_info, load_checkpoint, save_checkpoint
 from vpp.agents.dqn import DQNAgent
 
-__all__ = ["TrainConfig", "train", "transition_keys"]
+__all__ = ["COLLECTORS", "TrainConfig", "train", "transition_keys"]
+
+#: Where the env runs: this process, its own process, or Ray actors.
+COLLECTORS = ("sync", "async", "ray")
 
 
 @dataclass
@@ -39,6 +60,15 @@ class TrainConfig:
         log_every: frames between logged metrics.
         save_buffer: also store the replay buffer in the checkpoint (large).
         progress: show a tqdm bar.
+        keep_every: also keep a copy ``checkpoints/frames_<N>.pt`` every so many frames
+            (``None``: only ``last.pt``), for comparisons at equal frames.
+        collector: ``"sync"``, ``"async"`` or ``"ray"`` (see the module docstring).
+        workers: env processes (``async``) or Ray actors (``ray``), each running ``B``
+            environments.
+        sync_every: learner updates between explicit weight pushes to the workers.
+        threads: torch threads of the learner (``None``: torch's default with ``sync``,
+            the cores the workers leave free with ``async``).
+        ray_address: the Ray cluster to join (``None``: a local Ray instance).
     """
 
     total_frames: int = 20_000
@@ -46,10 +76,30 @@ class TrainConfig:
     log_every: int = 500
     save_buffer: bool = False
     progress: bool = True
+    keep_every: int | None = None
+    collector: str = "sync"
+    workers: int = 1
+    sync_every: int = 1
+    threads: int | None = None
+    ray_address: str | None = None
 
     def __post_init__(self) -> None:
         if self.total_frames < 1 or self.checkpoint_every < 1 or self.log_every < 1:
             raise ValueError(f"train config: total_frames, checkpoint_every, log_every must be >= 1, got {self!r}")
+        if self.collector not in COLLECTORS:
+            raise ValueError(f"train config: collector must be one of {COLLECTORS}, got {self.collector!r}")
+        if self.workers < 1 or self.sync_every < 1 or (self.threads is not None and self.threads < 1):
+            raise ValueError(f"train config: workers, sync_every and threads must be >= 1, got {self!r}")
+        if self.keep_every is not None and self.keep_every < 1:
+            raise ValueError(f"train config: keep_every must be >= 1 or null, got {self.keep_every!r}")
+
+    def learner_threads(self) -> int | None:
+        """Torch threads for the learner: as set, or the cores ``async`` workers leave free."""
+        if self.threads is not None:
+            return self.threads
+        if self.collector == "async":
+            return max(1, (os.cpu_count() or 1) - self.workers)
+        return None
 
 
 def transition_keys(in_keys: list[str]) -> list:
@@ -67,11 +117,16 @@ def train(
     logger=None,
     resume: bool = False,
     on_batch: Callable[[int], None] | None = None,
+    env_factory: Callable[..., EnvBase] | None = None,
+    seed: int = 0,
+    timing: dict[str, float] | None = None,
 ) -> dict:
-    """Train ``agent`` on ``env``; returns the last metrics (frames, episodes, coverage).
+    """Train ``agent`` on ``env``; returns the last metrics (frames, episodes, coverage)
+    and ``timing``: seconds spent waiting for the collector, storing, learning and the rest.
 
     Args:
-        env: the transformed, batched env (``vpp.make_env``).
+        env: the transformed, batched env (``vpp.make_env``); with the ``async`` and
+            ``ray`` collectors only its batch size is read.
         agent: the learner.
         in_keys: observation keys of the network.
         config: budget and cadence.
@@ -80,14 +135,19 @@ def train(
             (``log_scalar(name, value, step)``), or ``None``.
         resume: continue from ``out_dir/checkpoints/last.pt`` if it exists.
         on_batch: called with the frame count after each batch (tests, callbacks).
+        env_factory: builds the env in a worker (``async``, ``ray``), called with ``seed=``.
+        seed: the workers' base seed (``async``, ``ray``).
+        timing: a dict the seconds per part are added to as the run goes (so that a
+            benchmark can read them at any batch); a fresh one by default.
     """
     out_dir = Path(out_dir)
     ckpt_path = out_dir / "checkpoints" / "last.pt"
     frames, wall_before = 0, 0.0
+    reseed = None
     if resume and ckpt_path.exists():
         frames = load_checkpoint(ckpt_path, agent)
         wall_before = checkpoint_info(ckpt_path)["wall_s"]
-        env.set_seed(int(torch.randint(2**31 - 1, (1,))))  # new episodes, drawn from the restored RNG
+        reseed = int(torch.randint(2**31 - 1, (1,)))  # new episodes, drawn from the restored RNG
     remaining = config.total_frames - frames
     summary = {"frames": frames, "resumed_from": frames if resume else 0}
     if remaining <= 0:
@@ -95,28 +155,54 @@ def train(
         return summary
     B = int(env.batch_size[0]) if env.batch_size else 1
     keep = transition_keys(list(dict.fromkeys([*in_keys, *agent.observation_keys])))
-    collector = Collector(env, agent.policy, frames_per_batch=B, total_frames=remaining)
+    threads = config.learner_threads()
+    if threads is not None:
+        torch.set_num_threads(threads)
+    if reseed is not None and config.collector == "sync":
+        env.set_seed(reseed)
+    collector = _make_collector(
+        config, env, agent, B, remaining, env_factory, seed if reseed is None else reseed, threads
+    )
     bar = tqdm(total=config.total_frames, initial=frames, disable=not config.progress, unit="frame")
     recent_cov: list[float] = []
     next_log = frames + config.log_every
     next_ckpt = frames + config.checkpoint_every
+    next_keep = (frames // config.keep_every + 1) * config.keep_every if config.keep_every else math.inf
     start, start_frames = time.perf_counter(), frames
     metrics: dict[str, float] = {}
+    timing = {} if timing is None else timing
+    for part in ("collect_s", "store_s", "learn_s"):
+        timing.setdefault(part, 0.0)
+    update_credit = 0.0  # fractional updates carried to the next batch
 
     def wall() -> float:  # training wall time over every part of a resumed run
         return wall_before + time.perf_counter() - start
 
+    batches = iter(collector)
     try:
-        for data in collector:
+        while True:
+            tick = time.perf_counter()
+            data = next(batches, None)
+            tock = time.perf_counter()
+            timing["collect_s"] += tock - tick
+            if data is None:
+                break
             agent.store(data, keep)
             flat = data.reshape(-1)
             frames += flat.numel()
             done = flat["next", "done"].reshape(-1)
             finished = int(done.sum())
             agent.anneal(flat.numel(), finished)
+            tick = time.perf_counter()
+            timing["store_s"] += tick - tock
             if agent.ready():
-                for _ in range(max(1, round(agent.config.updates_per_frame * flat.numel()))):
+                update_credit += agent.config.updates_per_frame * flat.numel()
+                for _ in range(int(update_credit)):
                     metrics = agent.update()
+                    if config.collector != "sync" and agent.updates % config.sync_every == 0:
+                        collector.update_policy_weights_()
+                update_credit -= int(update_credit)
+            timing["learn_s"] += time.perf_counter() - tick
             if finished:
                 ended = flat["next"][done]
                 recent_cov = (recent_cov + ended["coverage", "roi_observable"].reshape(-1).tolist())[-20:]
@@ -135,17 +221,51 @@ def train(
             if frames >= next_ckpt:
                 next_ckpt += config.checkpoint_every
                 save_checkpoint(ckpt_path, agent, frames, save_buffer=config.save_buffer, wall_s=wall())
+            if frames >= next_keep:
+                kept = ckpt_path.with_name(f"frames_{next_keep}.pt")
+                next_keep += config.keep_every
+                save_checkpoint(kept, agent, frames, wall_s=wall())
             if on_batch is not None:
                 on_batch(frames)
     finally:
         bar.close()
         collector.shutdown()
     save_checkpoint(ckpt_path, agent, frames, save_buffer=config.save_buffer, wall_s=wall())
-    fps = (frames - start_frames) / max(1e-9, time.perf_counter() - start)
-    summary.update(frames=frames, episodes=agent.episodes, wall_s=wall(), fps=fps, **metrics)
+    elapsed = time.perf_counter() - start
+    fps = (frames - start_frames) / max(1e-9, elapsed)
+    timing["other_s"] = max(0.0, elapsed - timing["collect_s"] - timing["store_s"] - timing["learn_s"])
+    summary.update(frames=frames, episodes=agent.episodes, wall_s=wall(), fps=fps, timing=timing, **metrics)
     if recent_cov:
         summary["recent_roi_coverage"] = sum(recent_cov) / len(recent_cov)
     return summary
+
+
+def _make_collector(
+    config: TrainConfig,
+    env: EnvBase,
+    agent: DQNAgent,
+    frames_per_batch: int,
+    frames: int,
+    env_factory: Callable[..., EnvBase] | None,
+    seed: int,
+    threads: int | None,
+):
+    """The collector ``config.collector`` names, for ``frames`` frames in batches of ``B``."""
+    if config.collector == "sync":
+        return Collector(env, agent.policy, frames_per_batch=frames_per_batch, total_frames=frames)
+    if env_factory is None:
+        raise ValueError(f"train: collector={config.collector!r} builds its env in a worker and needs env_factory")
+    # Process collectors want a whole number of batches.
+    total = math.ceil(frames / frames_per_batch) * frames_per_batch
+    seeds = [{"seed": seed + 1000 * i} for i in range(config.workers)]
+    if config.collector == "async":
+        common = {"frames_per_batch": frames_per_batch, "total_frames": total, "num_threads": threads or 1}
+        if config.workers == 1:
+            return AsyncCollector(env_factory, agent.policy, create_env_kwargs=seeds[0], **common)
+        return MultiAsyncCollector([env_factory] * config.workers, agent.policy, create_env_kwargs=seeds, **common)
+    from vpp.agents.ray_collector import make_ray_collector  # Ray is an optional extra
+
+    return make_ray_collector(env_factory, agent.policy, seeds, frames_per_batch, total, address=config.ray_address)
 
 
 def _log(logger, step: int, values: dict[str, float]) -> None:

@@ -28,6 +28,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from vpp.transforms.observation_map import shares_from_counts
+
 __all__ = ["OModule", "TModule", "mlp"]
 
 
@@ -52,6 +54,12 @@ def _ints(values: Sequence[int] | int, what: str) -> tuple[int, ...]:
 
 class OModule(nn.Module):
     """Convolutions then fully connected layers over the observation map ``(C, H, W)``.
+
+    The map may come as float shares or as integer counts (``ObservationMap(dtype="uint8")``,
+    what a compact replay buffer stores): counts are turned into the same shares first
+    (:func:`~vpp.transforms.observation_map.shares_from_counts`). Under ``torch.autocast``
+    the input is cast to the autocast dtype before it is padded, so the padding copies half
+    the bytes.
 
     The channels are ``segment * num_classes + class``, ``H`` the polar rows and ``W`` the
     azimuth columns. The azimuth wraps around, so each convolution pads ``W`` circularly
@@ -92,9 +100,14 @@ class OModule(nn.Module):
             raise ValueError(f"OModule padding must be >= 0, got {padding}")
         self.padding = int(padding)
         self.circular_azimuth = bool(circular_azimuth)
+        # The convolutions pad the polar axis with zeros themselves (no copy); only the
+        # azimuth's circular padding is done by hand, as one concatenation per layer.
+        conv_padding = (self.padding, 0) if self.circular_azimuth else (self.padding, self.padding)
         convs, channels = [], self.in_shape[0]
         for out in conv_channels:
-            convs.append(nn.Conv2d(channels, out, kernel_size=int(kernel_size), stride=int(stride), padding=0))
+            convs.append(
+                nn.Conv2d(channels, out, kernel_size=int(kernel_size), stride=int(stride), padding=conv_padding)
+            )
             channels = out
         self.convs = nn.ModuleList(convs)
         with torch.no_grad():
@@ -106,21 +119,23 @@ class OModule(nn.Module):
         self.fc = mlp(dry[0].numel(), fc)
         self.out_features: int = fc[-1]
 
-    def _pad(self, x: torch.Tensor) -> torch.Tensor:
+    def _wrap_azimuth(self, x: torch.Tensor) -> torch.Tensor:
+        """Circular padding of the azimuth (last) axis; the conv pads the polar axis."""
         p = self.padding
-        if p == 0:
+        if p == 0 or not self.circular_azimuth:
             return x
-        if self.circular_azimuth:
-            x = F.pad(x, (p, p, 0, 0), mode="circular")
-            return F.pad(x, (0, 0, p, p))
-        return F.pad(x, (p, p, p, p))
+        return torch.cat((x[..., -p:], x, x[..., :p]), dim=-1)
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """The conv output ``(*batch, C', H', W')`` before flattening, ReLU applied."""
         batch = x.shape[:-3]
         x = x.reshape(-1, *x.shape[-3:])
+        if not x.is_floating_point():
+            x = shares_from_counts(x)
+        if torch.is_autocast_enabled(x.device.type):
+            x = x.to(torch.get_autocast_dtype(x.device.type))
         for conv in self.convs:
-            x = F.relu(conv(self._pad(x)))
+            x = F.relu(conv(self._wrap_azimuth(x)))
         return x.reshape(*batch, *x.shape[1:])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -65,6 +65,9 @@ def _shape(value: Sequence[int]) -> tuple[int, ...]:
 class QNetwork(nn.Module):
     """Input modules, their features concatenated, FC layers with ReLU, a linear layer to the Q-values.
 
+    Under ``torch.autocast`` (``DQNConfig.precision="bf16"``) the input modules run in the
+    autocast dtype and the head in float32, so the Q-values are float32.
+
     Args:
         modules: name to a built module or a factory called with the shape of the module's
             ``in_key`` (e.g. ``functools.partial(OModule, conv_channels=(36, 48))`` or a
@@ -152,7 +155,12 @@ class QNetwork(nn.Module):
             batch = lead
             features.append(module(x.reshape(-1, *shape)))
         assert batch is not None
-        return self.head(torch.cat(features, dim=-1)).reshape(*batch, self.num_actions)
+        # The head runs in float32 even under autocast (bf16 training): the Q-values, and
+        # so the TD errors, the loss and the priorities, keep full precision.
+        joined = torch.cat([f.float() for f in features], dim=-1)
+        with torch.autocast(joined.device.type, enabled=False):
+            q = self.head(joined)
+        return q.reshape(*batch, self.num_actions)
 
 
 def _plain(value: Any) -> Any:

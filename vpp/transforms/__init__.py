@@ -1,6 +1,6 @@
 """TorchRL transforms that turn the environments' raw state into the agents' observations."""
 
-from vpp.transforms.observation_map import ObservationMap, sphere_directions
+from vpp.transforms.observation_map import ObservationMap, shares_from_counts, sphere_directions
 from vpp.transforms.pose_history import PoseHistory
 from vpp.transforms.reward import REWARD_TERMS, ExplorationReward, RewardTerm, reward_term
 from vpp.transforms.visit_map import VisitMap
@@ -13,5 +13,6 @@ __all__ = [
     "RewardTerm",
     "VisitMap",
     "reward_term",
+    "shares_from_counts",
     "sphere_directions",
 ]

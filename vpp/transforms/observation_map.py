@@ -7,7 +7,8 @@ segment the map holds the share of each belief label (unknown, free, occupied, R
 the grid cells the ray passes in it. Rays pass through solid cells: the map describes
 what the belief holds around the camera, not what the camera would see.
 
-Layout of ``observation_map``, float32 ``(*batch, 4 * D, H, W)``:
+Layout of ``observation_map``, float32 ``(*batch, 4 * D, H, W)`` (or, with
+``dtype="uint8"``, the cell counts the shares are made of; see below):
 
 * channel ``segment * 4 + label`` (label codes of :class:`vpp.world.Label`: 0 unknown,
   1 free, 2 occupied, 3 ROI); segment 0 is nearest the camera. The four labels of one
@@ -31,6 +32,12 @@ A grid cell counts in the segment holding the midpoint of the ray's interval ins
 so a cell straddling a segment boundary counts once. The counts come from the Warp
 kernel :func:`vpp.sensor.kernels.segment_histogram` (one thread per ray); the map of
 every environment is a single launch.
+
+With ``dtype="uint8"`` the map holds the counts themselves, ``(*batch, 4 * D, H, W)``
+uint8: a quarter of the bytes, which is what a replay buffer of 40,000 transitions
+stores (2 x 13 KB per transition instead of 2 x 52 KB). The shares are a pure function
+of the counts, :func:`shares_from_counts`, which the O-module applies to an integer
+input, so a network reads either form and sees the same float32 values, bit for bit.
 
 Usage: the environment puts the pose and, under ``belief``, its
 :class:`~vpp.world.BeliefMap` (by reference, as non-tensor data) in its output; the
@@ -82,6 +89,29 @@ def sphere_directions(
     return dirs.reshape(-1, 3).to(device=device, dtype=dtype)
 
 
+#: The map's dtypes: ``"float32"`` shares, or ``"uint8"`` cell counts.
+MAP_DTYPES = {"float32": torch.float32, "uint8": torch.uint8}
+
+
+def shares_from_counts(counts: torch.Tensor) -> torch.Tensor:
+    """The float32 shares map ``(*batch, 4 * D, H, W)`` of a counts map (any integer dtype).
+
+    Each segment's four label counts are divided by their sum (by 1 where the segment
+    holds no cell), exactly as :class:`ObservationMap` makes its float32 map, so
+    ``shares_from_counts(counts_map)`` equals the float32 map of the same belief and pose.
+
+    >>> counts = torch.tensor([3, 1, 0, 0, 0, 0, 0, 0], dtype=torch.uint8).reshape(1, 8, 1, 1)
+    >>> shares_from_counts(counts).flatten().tolist()
+    [0.75, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    """
+    *batch, channels, H, W = counts.shape
+    if channels % NUM_LABELS:
+        raise ValueError(f"shares_from_counts: {channels} channels is not a multiple of {NUM_LABELS} labels")
+    per_label = counts.reshape(*batch, channels // NUM_LABELS, NUM_LABELS, H, W).to(torch.float32)
+    share = per_label / per_label.sum(dim=-3, keepdim=True).clamp(min=1.0)
+    return share.reshape(*batch, channels, H, W)
+
+
 def _key(*parts: NestedKey) -> tuple[str, ...]:
     """One flat nested key from (possibly nested) parts."""
     out: list[str] = []
@@ -105,8 +135,10 @@ class ObservationMap(Transform):
             (ideal mode, packed ``(*batch, N)`` uint8) or ``occupancy`` and ``roi``
             (probabilistic mode, ``(*batch, N)`` uint8 codes); which is present picks the
             mode.
-        out_key: where the map is written, float32 ``(*batch, 4 * D, H, W)`` (see the
-            module docstring for the layout).
+        out_key: where the map is written, ``(*batch, 4 * D, H, W)`` (see the module
+            docstring for the layout).
+        dtype: ``"float32"`` (the shares) or ``"uint8"`` (the counts they are made of;
+            a quarter of the memory in a replay buffer, the same values for a network).
 
     The map is computed on the belief's device; the pose is moved there if needed.
     """
@@ -121,6 +153,7 @@ class ObservationMap(Transform):
         pose_key: NestedKey = "pose",
         belief_key: NestedKey = "belief",
         out_key: NestedKey = "observation_map",
+        dtype: str = "float32",
     ) -> None:
         if azimuth_bins < 1 or polar_bins < 1 or segments < 1:
             raise ValueError(
@@ -129,7 +162,19 @@ class ObservationMap(Transform):
             )
         if not (math.isfinite(max_distance) and max_distance > 0):
             raise ValueError(f"ObservationMap max_distance must be a positive number of metres, got {max_distance!r}")
+        if dtype not in MAP_DTYPES:
+            raise ValueError(f"ObservationMap dtype must be one of {sorted(MAP_DTYPES)}, got {dtype!r}")
+        if dtype == "uint8":
+            # A ray crosses at most |dx| + |dy| + |dz| / resolution + 1 cells of one
+            # segment: every count must fit in a byte.
+            most = math.sqrt(3) * max_distance / segments / geometry.resolution + 1
+            if most > 255:
+                raise ValueError(
+                    f"ObservationMap dtype 'uint8': a segment of {max_distance / segments:.3g} m may hold "
+                    f"{most:.0f} cells at resolution {geometry.resolution}, more than a byte counts (255)"
+                )
         super().__init__(in_keys=[pose_key, belief_key], out_keys=[out_key])
+        self.dtype = dtype
         self.geometry = geometry
         self.azimuth_bins = int(azimuth_bins)
         self.polar_bins = int(polar_bins)
@@ -180,7 +225,7 @@ class ObservationMap(Transform):
         B = pose.shape[0]
         H, W = self.polar_bins, self.azimuth_bins
         if B == 0:
-            return torch.zeros(*batch, *self.map_shape(), dtype=torch.float32, device=device)
+            return torch.zeros(*batch, *self.map_shape(), dtype=MAP_DTYPES[self.dtype], device=device)
         cells = cells.reshape(B, -1).contiguous()
         roi = None if roi is None else roi.reshape(B, -1).contiguous()
 
@@ -192,11 +237,12 @@ class ObservationMap(Transform):
 
         counts = segment_histogram(
             cells, self.geometry, pose[:, :3], dirs, self.max_distance, self.segments, roi_codes=roi
-        ).to(torch.float32)
-        share = counts / counts.sum(dim=-1, keepdim=True).clamp(min=1.0)
+        )
         # (B, H * W, D, 4) -> (B, D, 4, H, W) -> (B, 4 D, H, W): channel = segment * 4 + label.
-        share = share.reshape(B, H, W, self.segments, NUM_LABELS).permute(0, 3, 4, 1, 2)
-        return share.reshape(*batch, *self.map_shape()).contiguous()
+        counts = counts.reshape(B, H, W, self.segments, NUM_LABELS).permute(0, 3, 4, 1, 2)
+        counts = counts.reshape(B, *self.map_shape())
+        out = counts.to(torch.uint8) if self.dtype == "uint8" else shares_from_counts(counts)
+        return out.reshape(*batch, *self.map_shape()).contiguous()
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         """Adds the map to a step's (or reset's) output."""
@@ -212,12 +258,13 @@ class ObservationMap(Transform):
         return self._call(tensordict)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        """Adds the map's spec: ``Bounded(0, 1)`` float32 of shape ``(*batch, 4 D, H, W)``."""
+        """Adds the map's spec: ``Bounded(0, 1)`` float32 (``Bounded(0, 255)`` uint8 counts)
+        of shape ``(*batch, 4 D, H, W)``."""
         observation_spec[self.out_key] = Bounded(
-            low=0.0,
-            high=1.0,
+            low=0 if self.dtype == "uint8" else 0.0,
+            high=255 if self.dtype == "uint8" else 1.0,
             shape=(*observation_spec.shape, *self.map_shape()),
-            dtype=torch.float32,
+            dtype=MAP_DTYPES[self.dtype],
             device=observation_spec.device,
         )
         return observation_spec

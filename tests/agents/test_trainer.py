@@ -1,0 +1,108 @@
+"""The training loop: update cadence, kept checkpoints, and the process-based collectors."""
+
+from __future__ import annotations
+
+import functools
+
+import pytest
+import torch
+
+import vpp
+from vpp.agents import DQNAgent, DQNConfig
+from vpp.agents.checkpoint import checkpoint_info
+from vpp.agents.trainer import TrainConfig, train
+from vpp.models import build_qnet
+
+SCENE = {"world_size": [1.2, 1.2, 0.8], "resolution": 0.04, "num_plants": 1, "wall_margin": 0.1, "plant_variants": 2}
+MAP = {"azimuth_bins": 8, "polar_bins": 4, "segments": 2, "max_distance": 1.0}
+
+
+def _factory(**overrides):
+    kwargs = {"num_envs": 2, "scene": SCENE, "scene_pool": 2, "max_steps": 10, "observation_map": MAP, **overrides}
+    return functools.partial(vpp.make_env, **kwargs)
+
+
+def _agent(env, **overrides) -> DQNAgent:
+    shapes = {k: tuple(env.observation_spec[k].shape[1:]) for k in ("observation_map", "pose_history")}
+    net = build_qnet(
+        {"o": {"conv_channels": [4], "fc": [16]}, "t": {"fc": [8], "lstm_hidden": 8, "out": 8}}, shapes, 10
+    )
+    config = DQNConfig(**{"batch_size": 8, "replay_start": 8, "capacity": 500, "action_mask": True, **overrides})
+    return DQNAgent(net, net.in_keys, env.action_spec, config)
+
+
+def _run(tmp_path, agent_overrides=None, env_overrides=None, **train_fields):
+    factory = _factory(**(env_overrides or {}))
+    env = factory(seed=0)
+    agent = _agent(env, **(agent_overrides or {}))
+    fields = {"total_frames": 40, "checkpoint_every": 1000, "log_every": 1000, "progress": False, **train_fields}
+    summary = train(
+        env, agent, ["observation_map", "pose_history"], TrainConfig(**fields), tmp_path, env_factory=factory
+    )
+    env.close()
+    return agent, summary
+
+
+def test_a_fractional_update_rate_carries_over_batches(tmp_path):
+    # 2 frames a batch, one update every 8 frames from the batch that fills replay_start
+    # (frames 7-8) on: 34 frames earn 4 updates, where rounding per batch would give 17 or 0
+    agent, summary = _run(tmp_path, {"updates_per_frame": 1 / 8})
+    assert summary["frames"] == 40
+    assert agent.updates == 4
+    assert set(summary["timing"]) == {"collect_s", "store_s", "learn_s", "other_s"}
+
+
+def test_keep_every_keeps_a_checkpoint_at_each_multiple(tmp_path):
+    _run(tmp_path, keep_every=16)
+    kept = sorted(p.name for p in (tmp_path / "checkpoints").glob("frames_*.pt"))
+    assert kept == ["frames_16.pt", "frames_32.pt"]
+    assert checkpoint_info(tmp_path / "checkpoints" / "frames_16.pt")["frames"] == 16
+    assert checkpoint_info(tmp_path / "checkpoints" / "last.pt")["frames"] == 40
+
+
+def test_bf16_and_uint8_maps_train_and_store_a_quarter_of_the_bytes(tmp_path):
+    agent, _ = _run(tmp_path, {"precision": "bf16"}, {"observation_map": {**MAP, "dtype": "uint8"}})
+    stored = agent.buffer.storage._storage
+    assert stored["observation_map"].dtype == torch.uint8
+    assert stored["next", "observation_map"].dtype == torch.uint8
+    assert agent.updates > 0 and agent.last_batch["td_error"].dtype == torch.float32
+
+
+def test_the_async_collector_steps_the_env_in_a_worker_and_the_learner_learns(tmp_path):
+    agent, summary = _run(tmp_path, collector="async", threads=1, total_frames=60)
+    assert summary["frames"] == 60
+    assert agent.updates == 60 - 6  # one per frame from the batch that fills replay_start (8) on
+    assert len(agent.buffer) == 60
+    # the worker acted with the learner's weights: every action it took was allowed
+    sample = agent.buffer.storage[:60]
+    assert sample["action_mask"].gather(-1, sample["action"].unsqueeze(-1)).all()
+
+
+def test_the_async_collector_needs_an_env_factory(tmp_path):
+    env = _factory()(seed=0)
+    agent = _agent(env)
+    with pytest.raises(ValueError, match="env_factory"):
+        train(env, agent, ["observation_map", "pose_history"], TrainConfig(total_frames=4, collector="async"), tmp_path)
+    env.close()
+
+
+def test_bad_collector_settings_are_refused_naming_the_key():
+    with pytest.raises(ValueError, match="collector"):
+        TrainConfig(collector="threads")
+    with pytest.raises(ValueError, match="workers"):
+        TrainConfig(workers=0)
+    with pytest.raises(ValueError, match="keep_every"):
+        TrainConfig(keep_every=0)
+
+
+@pytest.mark.slow
+def test_the_ray_collector_runs_two_local_workers(tmp_path):
+    pytest.importorskip("ray", reason='collector=ray needs the extra: pip install "vpp[ray]"')
+    import ray
+
+    try:
+        agent, summary = _run(tmp_path, collector="ray", workers=2, total_frames=40, sync_every=4)
+    finally:
+        ray.shutdown()
+    assert summary["frames"] == 40
+    assert agent.updates == 40 - 6 and len(agent.buffer) == 40

@@ -1,0 +1,70 @@
+"""Collector workers as Ray actors: TorchRL's ``RayCollector`` set up for vpp's trainer.
+
+``TrainConfig(collector="ray", workers=N)`` (``vpp-train collector=ray
+train.workers=N``) lands here. Each worker is a Ray actor running a TorchRL
+``Collector`` over its own env, built from the env factory with its own seed; the
+learner stays in the calling process and receives one batch of ``B`` frames at a time
+from whichever worker is ready (``sync=False``). Weights are pushed to the workers by
+``collector.update_policy_weights_()``, which the trainer calls every
+``TrainConfig.sync_every`` updates.
+
+Ray is an optional dependency (``pip install "vpp[ray]"``). Without ``address`` a local
+Ray instance is started with one CPU per worker and no dashboard; with an address
+(``"auto"`` inside a cluster job, or ``"ray://head:10001"``) the workers are scheduled on
+the cluster: adding workers needs no code change, only ``train.workers``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
+
+__all__ = ["make_ray_collector"]
+
+
+def make_ray_collector(
+    env_factory: Callable[..., EnvBase],
+    policy,
+    env_kwargs: Sequence[dict],
+    frames_per_batch: int,
+    total_frames: int,
+    address: str | None = None,
+):
+    """A ``RayCollector`` with one actor per entry of ``env_kwargs`` (``seed=`` for each).
+
+    Args:
+        env_factory: picklable callable building the batched env (e.g. a
+            ``functools.partial`` of :func:`vpp.make_env`).
+        policy: the acting policy (``DQNAgent.policy``); its weights are sent to the actors.
+        env_kwargs: keyword arguments of ``env_factory`` per worker.
+        frames_per_batch: frames per batch of each worker (the env's batch size).
+        total_frames: frames over all workers.
+        address: a Ray cluster to join; ``None`` starts a local instance.
+
+    Raises:
+        ImportError: naming the extra to install when Ray is missing.
+    """
+    try:
+        import ray  # noqa: F401
+        from torchrl.collectors.distributed import RayCollector
+    except ImportError as error:  # pragma: no cover - depends on the install
+        raise ImportError('collector=ray needs Ray: pip install "vpp[ray]"') from error
+    workers = len(env_kwargs)
+    if address is None:
+        init = {"num_cpus": workers, "include_dashboard": False, "log_to_driver": False}
+    else:
+        init = {"address": address}
+    return RayCollector(
+        [env_factory] * workers,
+        policy,
+        frames_per_batch=frames_per_batch,
+        total_frames=total_frames,
+        collector_class=Collector,
+        collector_kwargs=[{"create_env_kwargs": dict(kwargs)} for kwargs in env_kwargs],
+        num_collectors=workers,
+        sync=False,
+        ray_init_config=init,
+        remote_configs={"num_cpus": 1, "num_gpus": 0},
+    )
