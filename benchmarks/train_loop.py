@@ -16,10 +16,13 @@ object per setting:
 ``bytes_per_transition`` (what the replay buffer holds per stored transition).
 
 The settings: ``paper`` (sync, fp32, batch 32 every frame, float maps), each lever alone
-(``bf16``, ``batch256``: batch 256 every 8 frames, ``uint8``, ``async``), the combination
-``fast`` that ``experiment=fast`` ships (at its own replay ratio) and that combination at
-the paper's ratio (``fast@32``), ``env_only`` (no learning: the env's cost per frame on one
-core) and ``learner_only`` rows are derived from the paper row's parts.
+(``bf16``, ``batch256``: batch 256 every 8 frames, ``uint8``, ``async``, and
+``async_steps8``: async with batches of 8 steps), the combination ``fast`` that
+``experiment=fast`` ships (the paper's 32 sampled transitions per frame), the same with
+float32 maps (``fast_float32``), the default short run's ``default`` (16 per frame), and
+``env_only`` (no learning: the env's cost per frame on one core). Every setting uses a
+pool of 4 scenes; with a fresh scene per episode (``experiment=fast``'s task) the env
+costs about twice as much per frame.
 
     python benchmarks/train_loop.py [--frames 400] [--warmup 300] [--settings paper bf16 ...]
     python benchmarks/train_loop.py --device cuda --num-envs 16 256 1024
@@ -43,6 +46,13 @@ from vpp.models import build_qnet
 _NETWORK = {"o": {}, "t": {}}  # conf/network/ot.yaml: the paper's O + T modules
 _REWARD = {"terms": {"roi": 200.0, "occupied": 1.0, "visit": 100.0}, "scale": 0.001}
 
+#: experiment=fast's learner and loop (conf/experiment/fast.yaml): 256 every 8 frames
+_FAST_AGENT = {"precision": "bf16", "batch_size": 256, "updates_per_frame": 1 / 8, "target_every": 1}
+_FAST_TRAIN = {"collector": "async", "steps_per_batch": 2}
+#: the default short run's (conf/train.yaml): 256 every 16 frames, 4 steps a batch
+_DEFAULT_AGENT = _FAST_AGENT | {"updates_per_frame": 1 / 16}
+_DEFAULT_TRAIN = {"collector": "async", "steps_per_batch": 4}
+
 #: setting -> (agent overrides, train overrides, map dtype)
 SETTINGS: dict[str, tuple[dict, dict, str]] = {
     "paper": ({}, {}, "float32"),
@@ -50,18 +60,11 @@ SETTINGS: dict[str, tuple[dict, dict, str]] = {
     "batch256": ({"batch_size": 256, "updates_per_frame": 1 / 8}, {}, "float32"),
     "uint8": ({}, {}, "uint8"),
     "async": ({}, {"collector": "async"}, "float32"),
-    "async_sync8": ({}, {"collector": "async", "sync_every": 8}, "float32"),
-    "fast@32": (
-        {"precision": "bf16", "batch_size": 256, "updates_per_frame": 1 / 8, "target_every": 1},
-        {"collector": "async"},
-        "uint8",
-    ),
-    "fast": (
-        {"precision": "bf16", "batch_size": 256, "updates_per_frame": 1 / 16, "target_every": 1},
-        {"collector": "async"},
-        "uint8",
-    ),
-    "env_only": ({"replay_start": 10**9, "capacity": 10**9}, {"threads": 1}, "float32"),
+    "async_steps8": ({}, {"collector": "async", "steps_per_batch": 8}, "float32"),
+    "fast": (_FAST_AGENT, _FAST_TRAIN, "uint8"),
+    "fast_float32": (_FAST_AGENT, _FAST_TRAIN, "float32"),
+    "default": (_DEFAULT_AGENT, _DEFAULT_TRAIN, "uint8"),
+    "env_only": ({"replay_start": 10**9}, {"threads": 1}, "float32"),
 }
 
 
@@ -84,7 +87,7 @@ def measure(setting: str, num_envs: int, device: str, frames: int, warmup: int, 
     net = build_qnet(_NETWORK, shapes, int(env.action_spec.space.n))
     batch = int(agent_over.get("batch_size", 32))
     over = {"replay_start": max(batch, warmup // 2), **agent_over}
-    config = DQNConfig(action_mask=True, capacity=20_000, **over)
+    config = DQNConfig(**{"action_mask": True, "capacity": 20_000, **over})
     agent = DQNAgent(net, net.in_keys, env.action_spec, config, device=device)
     train_config = TrainConfig(
         total_frames=warmup + frames,

@@ -9,7 +9,11 @@ loop), ``soft_target`` (one SoftUpdate; the agent calls it every ``target_every`
 and ``priorities``. The buffer holds random transitions of the real shapes: the cost of an
 update does not depend on what the observations hold.
 
+``--precision bf16`` runs the forward passes under bfloat16 autocast (``agent.precision``),
+``--map-dtype uint8`` stores the observation maps as counts (``observation_map.dtype``).
+
     python benchmarks/train_step.py [--updates 50] [--threads 2] [--batch 32]
+    python benchmarks/train_step.py --batch 256 --precision bf16 --map-dtype uint8 --threads 1
 """
 
 from __future__ import annotations
@@ -47,9 +51,16 @@ def _ms(fn, repeats: int) -> float:
     return (time.perf_counter() - start) / repeats * 1e3
 
 
-def _random_transitions(n: int, device: torch.device) -> TensorDict:
-    obs = {k: torch.rand(n, *shape, device=device) for k, shape in _SHAPES.items()}
-    nxt = {k: torch.rand(n, *shape, device=device) for k, shape in _SHAPES.items()}
+def _maps(n: int, device: torch.device, map_dtype: str) -> dict[str, torch.Tensor]:
+    if map_dtype == "uint8":  # cell counts, as ObservationMap(dtype="uint8") writes them
+        obs_map = torch.randint(0, 40, (n, *_SHAPES["observation_map"]), dtype=torch.uint8, device=device)
+    else:
+        obs_map = torch.rand(n, *_SHAPES["observation_map"], device=device)
+    return {"observation_map": obs_map, "pose_history": torch.rand(n, *_SHAPES["pose_history"], device=device)}
+
+
+def _random_transitions(n: int, device: torch.device, map_dtype: str = "float32") -> TensorDict:
+    obs, nxt = _maps(n, device, map_dtype), _maps(n, device, map_dtype)
     flags = {k: torch.zeros(n, 1, dtype=torch.bool, device=device) for k in ("done", "terminated", "truncated")}
     return TensorDict(
         {**obs, "action": torch.randint(10, (n,), device=device), "next": {**nxt, "reward": torch.rand(n, 1), **flags}},
@@ -58,10 +69,13 @@ def _random_transitions(n: int, device: torch.device) -> TensorDict:
     )
 
 
-def measure(device: torch.device, updates: int, batch: int) -> dict:
+def measure(
+    device: torch.device, updates: int, batch: int, precision: str = "fp32", map_dtype: str = "float32"
+) -> dict:
     net = build_qnet(_NETWORK, _SHAPES, 10, head=[64])
-    agent = DQNAgent(net, net.in_keys, Categorical(10, shape=(4,)), DQNConfig(batch_size=batch), device=device)
-    agent.buffer.extend(_random_transitions(4 * batch + 64, device))
+    config = DQNConfig(batch_size=batch, replay_start=batch, precision=precision)
+    agent = DQNAgent(net, net.in_keys, Categorical(10, shape=(4,)), config, device=device)
+    agent.buffer.extend(_random_transitions(4 * batch + 64, device, map_dtype))
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
 
     def timed(fn):
@@ -73,9 +87,13 @@ def measure(device: torch.device, updates: int, batch: int) -> dict:
 
     sample = agent.buffer.sample()
 
+    autocast = torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
+
     def loss_backward():
         agent.optimizer.zero_grad(set_to_none=True)
-        agent.loss(sample)["loss"].backward()
+        with autocast:
+            loss = agent.loss(sample)["loss"]
+        loss.backward()
 
     loss_backward()
     loop = torch.optim.Adam(agent.loss.parameters(), lr=1e-4, foreach=False)
@@ -84,6 +102,8 @@ def measure(device: torch.device, updates: int, batch: int) -> dict:
         "device": device.type,
         "threads": torch.get_num_threads(),
         "batch": batch,
+        "precision": precision,
+        "map_dtype": map_dtype,
         "params": sum(p.numel() for p in net.parameters()),
         "update_ms": round(timed(agent.update), 2),
         "stages_ms": {
@@ -102,12 +122,14 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=50)
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     parser.add_argument("--batch", type=int, default=32)
+    parser.add_argument("--precision", choices=["fp32", "bf16"], default="fp32")
+    parser.add_argument("--map-dtype", choices=["float32", "uint8"], default="float32")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     devices = [torch.device("cpu")] + ([torch.device("cuda")] if torch.cuda.is_available() else [])
     for device in devices:
-        print(json.dumps(measure(device, args.updates, args.batch)))
+        print(json.dumps(measure(device, args.updates, args.batch, args.precision, args.map_dtype)))
 
 
 if __name__ == "__main__":

@@ -30,8 +30,10 @@ agent:
   action_mask: true
   # The fast training loop (docs: performance, the training loop; experiment=fast is the
   # same on the paper's task): bfloat16 forward passes, one update of 256 every 16 frames
-  # (16 sampled transitions per frame), with the learning rate and target cadence to match.
-  # experiment=paper restores the reference's learner.
+  # (16 sampled transitions per frame: with the scene pool's cheap resets the env makes
+  # ~100 frames/s on one core, and this ratio keeps the learner on the other core as fast),
+  # with the learning rate and target cadence to match. experiment=paper restores the
+  # reference's learner.
   precision: bf16
   batch_size: 256
   updates_per_frame: 0.0625
@@ -46,15 +48,16 @@ reward:
   scale: 0.001
 
 train:
-  total_frames: 6000
-  checkpoint_every: 2000
-  log_every: 200
+  total_frames: 45000  # about 8 minutes of training on 2 CPU cores with the fast loop
+  checkpoint_every: 5000
+  log_every: 1000
   save_buffer: false
   progress: true
   keep_every: null     # also keep checkpoints/frames_<N>.pt every so many frames
   collector: async     # sync (this process), async (the env in its own process), ray (Ray actors)
   workers: 1           # env processes (async) or Ray actors (ray)
-  sync_every: 1        # learner updates between weight pushes to the workers
+  steps_per_batch: 4   # env steps per collector batch of every env: 16 frames, one update per batch (overlap)
+  sync_every: 1        # learner updates between weight pushes (ray; async shares CPU weights in memory)
   threads: null        # learner torch threads (null: default; async: the cores the workers leave)
   ray_address: null    # collector=ray: a cluster address ("auto"); null starts a local Ray
 

@@ -179,7 +179,7 @@ def test_default_and_paper_configs_are_valid():
     from vpp.train import _dataclass, validate
 
     with initialize_config_module("vpp.conf", version_base="1.3"):
-        for overrides in ([], ["experiment=paper"]):
+        for overrides in ([], ["experiment=paper"], ["experiment=fast"]):
             cfg = compose("train", overrides=overrides)
             validate(cfg)
             assert _dataclass(DQNConfig, cfg.agent, "agent").double_dqn

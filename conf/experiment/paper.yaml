@@ -20,6 +20,7 @@ agent:
   target_every: 20
 train:
   collector: sync     # collecting and learning take turns, as in the reference
+  steps_per_batch: 1
   total_frames: 450000
   checkpoint_every: 10000
   log_every: 1000

@@ -16,6 +16,7 @@ agent:
   beta_frames: 200
 train:
   collector: sync      # no worker process to start for a seconds-long run
+  steps_per_batch: 1
   total_frames: 120
   checkpoint_every: 40
   log_every: 20

@@ -22,19 +22,19 @@ def _factory(**overrides):
     return functools.partial(vpp.make_env, **kwargs)
 
 
-def _agent(env, **overrides) -> DQNAgent:
+def _agent(env, device: str = "cpu", **overrides) -> DQNAgent:
     shapes = {k: tuple(env.observation_spec[k].shape[1:]) for k in ("observation_map", "pose_history")}
     net = build_qnet(
         {"o": {"conv_channels": [4], "fc": [16]}, "t": {"fc": [8], "lstm_hidden": 8, "out": 8}}, shapes, 10
     )
     config = DQNConfig(**{"batch_size": 8, "replay_start": 8, "capacity": 500, "action_mask": True, **overrides})
-    return DQNAgent(net, net.in_keys, env.action_spec, config)
+    return DQNAgent(net, net.in_keys, env.action_spec, config, device=device)
 
 
-def _run(tmp_path, agent_overrides=None, env_overrides=None, **train_fields):
-    factory = _factory(**(env_overrides or {}))
+def _run(tmp_path, agent_overrides=None, env_overrides=None, device="cpu", **train_fields):
+    factory = _factory(device=device, **(env_overrides or {}))
     env = factory(seed=0)
-    agent = _agent(env, **(agent_overrides or {}))
+    agent = _agent(env, device, **(agent_overrides or {}))
     fields = {"total_frames": 40, "checkpoint_every": 1000, "log_every": 1000, "progress": False, **train_fields}
     summary = train(
         env, agent, ["observation_map", "pose_history"], TrainConfig(**fields), tmp_path, env_factory=factory
@@ -106,3 +106,36 @@ def test_the_ray_collector_runs_two_local_workers(tmp_path):
         ray.shutdown()
     assert summary["frames"] == 40
     assert agent.updates == 40 - 6 and len(agent.buffer) == 40
+
+
+def test_an_async_worker_acts_with_the_learners_current_epsilon_and_weights():
+    # What the trainer relies on: the policy's parameters and buffers (epsilon) are in
+    # shared memory, so a change in the learner reaches the worker within a batch or two.
+    from torchrl.collectors import AsyncCollector
+
+    factory = _factory(num_envs=8)
+    env = factory(seed=0)
+    agent = _agent(env, eps_start=1.0, eps_end=0.0, eps_frames=10)
+    env.close()
+    collector = AsyncCollector(factory, agent.policy, frames_per_batch=8, total_frames=8 * 12, create_env_kwargs={})
+    greedy = []
+    try:
+        for i, data in enumerate(collector):
+            if i == 3:
+                agent.anneal(100)  # epsilon 1 -> 0 in the learner
+            greedy.append(float((data["action"] == data["action_value"].argmax(-1)).float().mean()))
+    finally:
+        collector.shutdown()
+    assert min(greedy[:3]) < 1.0  # random actions while epsilon was 1
+    assert greedy[-4:] == [1.0] * 4  # greedy once the learner's epsilon is 0
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU (benchmarks/gpu_check.sh runs it)")
+@pytest.mark.parametrize("collector", ["sync", "async"])
+def test_training_on_cuda_with_bf16_and_uint8_maps(tmp_path, collector):
+    overrides = {"observation_map": {**MAP, "dtype": "uint8"}}
+    agent, summary = _run(
+        tmp_path, {"precision": "bf16"}, overrides, device="cuda", collector=collector, total_frames=40
+    )
+    assert summary["frames"] == 40 and agent.updates == 40 - 6
+    assert agent.buffer.storage._storage["observation_map"].device.type == "cuda"

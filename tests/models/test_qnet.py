@@ -163,3 +163,29 @@ def test_counts_and_shares_give_the_same_q_values_and_bf16_keeps_them_float32():
             mixed = qnet(counts, history)
     assert mixed.dtype == torch.float32
     torch.testing.assert_close(mixed, exact, rtol=0.05, atol=2e-3)
+
+
+class _MapMLP(torch.nn.Module):
+    """A module of one's own over the observation map: it would fail on uint8 counts."""
+
+    in_key = "observation_map"
+
+    def __init__(self, in_shape):
+        super().__init__()
+        self.fc = torch.nn.Linear(int(torch.Size(in_shape).numel()), 8)
+        self.out_features = 8
+        self.seen: list[torch.dtype] = []
+
+    def forward(self, x):
+        self.seen.append(x.dtype)
+        return self.fc(x.flatten(1))
+
+
+def test_a_module_of_ones_own_gets_the_shares_of_a_counts_map():
+    from vpp.transforms import shares_from_counts
+
+    qnet = QNetwork({"mine": _MapMLP}, SHAPES, NUM_ACTIONS)
+    counts = torch.randint(0, 40, (2, *SHAPES["observation_map"]), dtype=torch.uint8)
+    with torch.no_grad():
+        assert torch.equal(qnet(counts), qnet(shares_from_counts(counts)))
+    assert set(qnet.blocks["mine"].seen) == {torch.float32}

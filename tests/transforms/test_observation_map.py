@@ -173,6 +173,8 @@ def test_uint8_counts_give_the_float_map_exactly_through_shares_from_counts():
     assert counts.dtype == torch.uint8 and counts.shape == shares.shape
     assert int(counts.max()) > 1  # real counts, not shares
     assert torch.equal(shares_from_counts(counts), shares)
+    # in bfloat16 directly (the O-module under bf16 autocast): the float32 shares, cast
+    assert torch.equal(shares_from_counts(counts, torch.bfloat16), shares.to(torch.bfloat16))
 
 
 def test_uint8_map_spec_and_a_segment_too_long_for_a_byte_is_refused():

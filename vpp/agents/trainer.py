@@ -1,6 +1,7 @@
 """The training loop: a TorchRL collector on the batched env feeding a :class:`DQNAgent`.
 
-Each collector batch is one step of every environment (``frames_per_batch = B``). The
+Each collector batch is ``steps_per_batch`` steps of every environment (``frames_per_batch =
+B * steps_per_batch``). The
 transitions go to the replay buffer (only the network's inputs, the action and what the
 loss needs: never the belief), then ``updates_per_frame * B`` gradient steps follow once
 the buffer holds ``replay_start`` transitions (a fraction is carried to the next batch,
@@ -10,9 +11,13 @@ Where the env runs is ``TrainConfig.collector``:
 
 - ``"sync"``: TorchRL's ``Collector`` in this process; collecting and learning take turns.
 - ``"async"``: TorchRL's ``AsyncCollector`` (``MultiAsyncCollector`` for ``workers > 1``):
-  the env steps in its own process, on its own core, while this process learns. On the
-  CPU the policy's weights live in shared memory, so the workers act with weights at
-  most a batch or two old; ``sync_every`` adds an explicit push every so many updates.
+  the env steps in its own process, on its own core, while this process learns. A worker
+  collects one batch ahead and then waits for it to be taken, so the overlap is whole when
+  a batch spans the frames of one update cycle (``steps_per_batch * B * updates_per_frame``
+  a whole number of updates). On the CPU the policy's weights and epsilon live in shared
+  memory, so the workers act with the learner's current ones (a batch or two late) and no
+  push is made (an explicit push costs about 11 ms on 2 cores); a CUDA policy is pushed
+  every ``sync_every`` updates.
 - ``"ray"``: TorchRL's ``RayCollector`` (``pip install "vpp[ray]"``): ``workers`` Ray
   actors, on this machine or on a cluster (``ray_address``), the learner here. Weights
   are pushed every ``sync_every`` updates.
@@ -63,6 +68,7 @@ class TrainConfig:
         keep_every: also keep a copy ``checkpoints/frames_<N>.pt`` every so many frames
             (``None``: only ``last.pt``), for comparisons at equal frames.
         collector: ``"sync"``, ``"async"`` or ``"ray"`` (see the module docstring).
+        steps_per_batch: env steps per collector batch (each of ``B`` environments).
         workers: env processes (``async``) or Ray actors (``ray``), each running ``B``
             environments.
         sync_every: learner updates between explicit weight pushes to the workers.
@@ -78,6 +84,7 @@ class TrainConfig:
     progress: bool = True
     keep_every: int | None = None
     collector: str = "sync"
+    steps_per_batch: int = 1
     workers: int = 1
     sync_every: int = 1
     threads: int | None = None
@@ -88,8 +95,10 @@ class TrainConfig:
             raise ValueError(f"train config: total_frames, checkpoint_every, log_every must be >= 1, got {self!r}")
         if self.collector not in COLLECTORS:
             raise ValueError(f"train config: collector must be one of {COLLECTORS}, got {self.collector!r}")
-        if self.workers < 1 or self.sync_every < 1 or (self.threads is not None and self.threads < 1):
-            raise ValueError(f"train config: workers, sync_every and threads must be >= 1, got {self!r}")
+        if min(self.workers, self.sync_every, self.steps_per_batch, self.threads or 1) < 1:
+            raise ValueError(
+                f"train config: workers, sync_every, steps_per_batch and threads must be >= 1, got {self!r}"
+            )
         if self.keep_every is not None and self.keep_every < 1:
             raise ValueError(f"train config: keep_every must be >= 1 or null, got {self.keep_every!r}")
 
@@ -160,9 +169,12 @@ def train(
         torch.set_num_threads(threads)
     if reseed is not None and config.collector == "sync":
         env.set_seed(reseed)
+    frames_per_batch = B * config.steps_per_batch
     collector = _make_collector(
-        config, env, agent, B, remaining, env_factory, seed if reseed is None else reseed, threads
+        config, env, agent, frames_per_batch, remaining, env_factory, seed if reseed is None else reseed, threads
     )
+    # Shared-memory weights reach async CPU workers by themselves; Ray and CUDA need pushes.
+    push_weights = config.collector == "ray" or (config.collector == "async" and agent.device.type != "cpu")
     bar = tqdm(total=config.total_frames, initial=frames, disable=not config.progress, unit="frame")
     recent_cov: list[float] = []
     next_log = frames + config.log_every
@@ -199,7 +211,7 @@ def train(
                 update_credit += agent.config.updates_per_frame * flat.numel()
                 for _ in range(int(update_credit)):
                     metrics = agent.update()
-                    if config.collector != "sync" and agent.updates % config.sync_every == 0:
+                    if push_weights and agent.updates % config.sync_every == 0:
                         collector.update_policy_weights_()
                 update_credit -= int(update_credit)
             timing["learn_s"] += time.perf_counter() - tick
@@ -250,7 +262,7 @@ def _make_collector(
     seed: int,
     threads: int | None,
 ):
-    """The collector ``config.collector`` names, for ``frames`` frames in batches of ``B``."""
+    """The collector ``config.collector`` names, for ``frames`` frames in batches of ``frames_per_batch``."""
     if config.collector == "sync":
         return Collector(env, agent.policy, frames_per_batch=frames_per_batch, total_frames=frames)
     if env_factory is None:

@@ -58,8 +58,8 @@ class OModule(nn.Module):
     The map may come as float shares or as integer counts (``ObservationMap(dtype="uint8")``,
     what a compact replay buffer stores): counts are turned into the same shares first
     (:func:`~vpp.transforms.observation_map.shares_from_counts`). Under ``torch.autocast``
-    the input is cast to the autocast dtype before it is padded, so the padding copies half
-    the bytes.
+    the input is cast to (or the shares made in) the autocast dtype before it is padded,
+    so the padding copies half the bytes.
 
     The channels are ``segment * num_classes + class``, ``H`` the polar rows and ``W`` the
     azimuth columns. The azimuth wraps around, so each convolution pads ``W`` circularly
@@ -130,10 +130,10 @@ class OModule(nn.Module):
         """The conv output ``(*batch, C', H', W')`` before flattening, ReLU applied."""
         batch = x.shape[:-3]
         x = x.reshape(-1, *x.shape[-3:])
-        if not x.is_floating_point():
-            x = shares_from_counts(x)
-        if torch.is_autocast_enabled(x.device.type):
-            x = x.to(torch.get_autocast_dtype(x.device.type))
+        device = x.device.type
+        dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else torch.float32
+        # Counts become shares in the compute dtype directly (in bf16: the float32 shares, cast).
+        x = x.to(dtype) if x.is_floating_point() else shares_from_counts(x, dtype)
         for conv in self.convs:
             x = F.relu(conv(self._wrap_azimuth(x)))
         return x.reshape(*batch, *x.shape[1:])

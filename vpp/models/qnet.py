@@ -40,6 +40,7 @@ import torch
 from torch import nn
 
 from vpp.models.modules import OModule, TModule, mlp
+from vpp.transforms.observation_map import shares_from_counts
 
 __all__ = ["NETWORK_MODULES", "QNetwork", "build_qnet"]
 
@@ -66,7 +67,9 @@ class QNetwork(nn.Module):
     """Input modules, their features concatenated, FC layers with ReLU, a linear layer to the Q-values.
 
     Under ``torch.autocast`` (``DQNConfig.precision="bf16"``) the input modules run in the
-    autocast dtype and the head in float32, so the Q-values are float32.
+    autocast dtype and the head in float32, so the Q-values are float32. An observation map
+    given as integer counts (``ObservationMap(dtype="uint8")``) reaches every module as its
+    shares, so a module of one's own never sees the counts.
 
     Args:
         modules: name to a built module or a factory called with the shape of the module's
@@ -153,6 +156,10 @@ class QNetwork(nn.Module):
                 expected = f"(*{tuple(batch)}, *{shape})" if batch is not None else f"(*batch, *{shape})"
                 raise ValueError(f"QNetwork input {key!r} has shape {tuple(x.shape)}, expected {expected}")
             batch = lead
+            if key == OModule.in_key and not x.is_floating_point():
+                device = x.device.type
+                dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else torch.float32
+                x = shares_from_counts(x, dtype)
             features.append(module(x.reshape(-1, *shape)))
         assert batch is not None
         # The head runs in float32 even under autocast (bf16 training): the Q-values, and
