@@ -26,7 +26,7 @@ __all__ = ["make_ray_collector"]
 
 def make_ray_collector(
     env_factory: Callable[..., EnvBase],
-    policy,
+    policy: Callable,
     env_kwargs: Sequence[dict],
     frames_per_batch: int,
     total_frames: int,
