@@ -42,6 +42,11 @@ def mlp(in_features: int, sizes: Sequence[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def compute_dtype(device_type: str) -> torch.dtype:
+    """The dtype a forward pass computes in on ``device_type``: autocast's, or float32."""
+    return torch.get_autocast_dtype(device_type) if torch.is_autocast_enabled(device_type) else torch.float32
+
+
 def _ints(values: Sequence[int] | int, what: str) -> tuple[int, ...]:
     try:
         out = (int(values),) if isinstance(values, int) else tuple(int(v) for v in values)
@@ -130,8 +135,7 @@ class OModule(nn.Module):
         """The conv output ``(*batch, C', H', W')`` before flattening, ReLU applied."""
         batch = x.shape[:-3]
         x = x.reshape(-1, *x.shape[-3:])
-        device = x.device.type
-        dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else torch.float32
+        dtype = compute_dtype(x.device.type)
         # Counts become shares in the compute dtype directly (in bf16: the float32 shares, cast).
         x = x.to(dtype) if x.is_floating_point() else shares_from_counts(x, dtype)
         for conv in self.convs:

@@ -39,7 +39,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from vpp.models.modules import OModule, TModule, mlp
+from vpp.models.modules import OModule, TModule, compute_dtype, mlp
 from vpp.transforms.observation_map import shares_from_counts
 
 __all__ = ["NETWORK_MODULES", "QNetwork", "build_qnet"]
@@ -157,9 +157,7 @@ class QNetwork(nn.Module):
                 raise ValueError(f"QNetwork input {key!r} has shape {tuple(x.shape)}, expected {expected}")
             batch = lead
             if key == OModule.in_key and not x.is_floating_point():
-                device = x.device.type
-                dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else torch.float32
-                x = shares_from_counts(x, dtype)
+                x = shares_from_counts(x, compute_dtype(x.device.type))
             features.append(module(x.reshape(-1, *shape)))
         assert batch is not None
         # The head runs in float32 even under autocast (bf16 training): the Q-values, and
