@@ -7,7 +7,10 @@
 
 Camera poses use vpp's convention (``[x, y, z, yaw, pitch, roll]``, body x forward, y
 left, z up: :func:`~vpp.sensor.camera.rotation_from_ypr`); the tool frame looks along its
-own z axis, so the tool orientation is the camera's times a fixed offset.
+own z axis, so the tool orientation is the camera's times a fixed offset. Orientations are
+:class:`scipy.spatial.transform.Rotation` (PyBullet's quaternions are ``[x, y, z, w]``, scipy's
+:meth:`~scipy.spatial.transform.Rotation.as_quat` order); the rays are the camera's
+(:meth:`~vpp.sensor.camera.PinholeCamera.ray_directions`).
 
 A move (:meth:`ArmSim.move_camera`) solves the inverse kinematics for the target camera
 pose, checks the solution reaches it (position and angle tolerances) and that neither it
@@ -29,16 +32,20 @@ import pybullet
 import pybullet_data
 import torch
 from pybullet_utils.bullet_client import BulletClient
+from scipy.spatial.transform import Rotation
 
 from vpp.scene.layout import Scene
 from vpp.scene.meshes import voxel_surface
-from vpp.sensor.camera import PinholeCamera
+from vpp.sensor.camera import PinholeCamera, rotation_from_ypr
 from vpp.world.labels import Label
 
 __all__ = ["ArmSim", "MoveResult", "camera_rotation"]
 
-#: Tool axes in camera coordinates: tool z = camera forward, tool x = camera up.
-_TOOL_IN_CAMERA = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+#: The tool frame relative to the camera's (``tool = camera * _TOOL_IN_CAMERA``): tool z =
+#: camera forward, tool x = camera up.
+_TOOL_IN_CAMERA = Rotation.from_matrix([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+#: vpp's yaw, pitch, roll as scipy Euler axes: intrinsic z, y', x'' (``Rz(yaw) Ry(pitch) Rx(roll)``).
+_YPR_AXES = "ZYX"
 _TOOL_LINK = 11  # panda_grasptarget
 _ARM_JOINTS = 7
 FOLIAGE_RGBA = (0.15, 0.55, 0.15, 1.0)
@@ -46,25 +53,20 @@ FRUIT_RGBA = (0.85, 0.08, 0.05, 1.0)
 
 
 def camera_rotation(ypr: np.ndarray) -> np.ndarray:
-    """``R = Rz(yaw) Ry(pitch) Rx(roll)``, as :func:`vpp.sensor.camera.rotation_from_ypr`."""
-    yaw, pitch, roll = ypr
-    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
-    cr, sr = math.cos(roll), math.sin(roll)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
+    """The ``(3, 3)`` rotation of yaw, pitch, roll: :func:`vpp.sensor.camera.rotation_from_ypr`, in numpy."""
+    return rotation_from_ypr(torch.tensor(ypr, dtype=torch.float64)).numpy()
 
 
-def _ypr(rotation: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`camera_rotation` (pitch within +-90 degrees)."""
-    pitch = -math.asin(max(-1.0, min(1.0, rotation[2, 0])))
-    yaw = math.atan2(rotation[1, 0], rotation[0, 0])
-    roll = math.atan2(rotation[2, 1], rotation[2, 2])
-    return np.array([yaw, pitch, roll])
+def _orientation(ypr: np.ndarray) -> Rotation:
+    """The camera orientation of yaw, pitch, roll (:func:`camera_rotation`)."""
+    return Rotation.from_matrix(camera_rotation(ypr))
+
+
+def _ypr(orientation: Rotation) -> np.ndarray:
+    """Yaw, pitch, roll of a camera orientation: the inverse of :func:`camera_rotation`
+    (pitch within +-90 degrees; at exactly +-90, gimbal lock, scipy warns and puts the
+    whole turn about the view axis into yaw, roll 0)."""
+    return orientation.as_euler(_YPR_AXES)
 
 
 @dataclass(frozen=True)
@@ -224,12 +226,21 @@ class ArmSim:
         for j, value in enumerate(q):
             self.client.resetJointState(self.arm, j, float(value))
 
+    def _camera_frame(self) -> tuple[np.ndarray, Rotation]:
+        """The camera's position and orientation at the tool."""
+        position, quaternion = self.client.getLinkState(self.arm, _TOOL_LINK, computeForwardKinematics=True)[4:6]
+        return np.asarray(position), Rotation.from_quat(quaternion) * _TOOL_IN_CAMERA.inv()
+
     def camera_pose(self) -> np.ndarray:
         """The camera pose ``[x, y, z, yaw, pitch, roll]`` at the tool."""
-        position, quaternion = self.client.getLinkState(self.arm, _TOOL_LINK, computeForwardKinematics=True)[4:6]
-        tool = np.array(self.client.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
-        camera = tool @ _TOOL_IN_CAMERA.T  # tool = camera @ T  =>  camera = tool @ T^T
-        return np.concatenate((np.asarray(position), _ypr(camera)))
+        position, orientation = self._camera_frame()
+        return np.concatenate((position, _ypr(orientation)))
+
+    def camera_rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's position ``(3,)`` and its rays' unit world directions ``(H, W, 3)``:
+        :meth:`~vpp.sensor.camera.PinholeCamera.ray_directions` rotated into the world."""
+        position, orientation = self._camera_frame()
+        return position, self._rays @ orientation.as_matrix().T
 
     # ------------------------------------------------------------------ moving
     def _touching(self) -> bool:
@@ -239,19 +250,21 @@ class ArmSim:
         # always touch in the URDF are filtered out at construction)
         return any(contact[8] < -1e-3 for contact in c.getContactPoints(bodyA=self.arm))
 
-    def _solve(self, target: np.ndarray, quaternion: list[float], rounds: int = 8):
+    def _solve(self, target: np.ndarray, rounds: int = 8) -> tuple[float, float]:
         """Damped least-squares IK, re-linearised from each solution until it converges.
 
         PyBullet's solver linearises at the current joint state, so each round sets the
         joints to the last solution and solves again. The null-space limits cover every
-        movable joint (the fingers too), as PyBullet expects.
+        movable joint (the fingers too), as PyBullet expects. Returns the position error
+        (metres) and angle error (radians) of the last solution.
         """
         c = self.client
         lower = [lim[0] for lim in self.limits] + [0.0, 0.0]
         upper = [lim[1] for lim in self.limits] + [0.04, 0.04]
         ranges = [u - lo for lo, u in zip(lower, upper, strict=True)]
         rest = [*self.joints(), 0.02, 0.02]  # small moves: stay near where the arm is
-        goal = camera_rotation(target[3:6])
+        goal = _orientation(target[3:6])
+        quaternion = (goal * _TOOL_IN_CAMERA).as_quat().tolist()  # the tool's, [x, y, z, w]
         for _ in range(rounds):
             solution = c.calculateInverseKinematics(
                 self.arm,
@@ -266,12 +279,12 @@ class ArmSim:
                 residualThreshold=1e-6,
             )[:_ARM_JOINTS]
             self.set_joints([min(max(v, lo), u) for v, lo, u in zip(solution, lower, upper, strict=False)])
-            reached = self.camera_pose()
-            error = float(np.linalg.norm(reached[:3] - target[:3]))
-            angle = _angle(camera_rotation(reached[3:6]), goal)
+            position, orientation = self._camera_frame()
+            error = float(np.linalg.norm(position - target[:3]))
+            angle = float((orientation.inv() * goal).magnitude())
             if error <= self.position_tolerance / 4 and angle <= self.angle_tolerance / 4:
                 break
-        return reached, error, angle
+        return error, angle
 
     def _path_clear(self, start: np.ndarray, goal: np.ndarray) -> bool:
         """Whether the straight joint-space path from ``start`` to ``goal`` touches nothing.
@@ -326,9 +339,7 @@ class ArmSim:
         ``(start joints, goal joints, reason)``, ``reason`` empty when the move may run.
         Leaves the joints at the goal (or wherever a failed check left them)."""
         start = np.array(self.joints())
-        rotation = camera_rotation(target[3:6]) @ _TOOL_IN_CAMERA
-        quaternion = _quaternion(rotation)
-        _, error, angle = self._solve(target, quaternion)
+        error, angle = self._solve(target)
         goal = np.array(self.joints())
         reason = ""
         if error > self.position_tolerance or angle > self.angle_tolerance:
@@ -387,9 +398,9 @@ class ArmSim:
 
     def _cast(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cam, c = self.camera, self.client
-        pose = self.camera_pose()
-        rays = self._rays.reshape(-1, 3) @ camera_rotation(pose[3:6]).T
-        starts = np.repeat(pose[None, :3], len(rays), axis=0)
+        position, rays = self.camera_rays()
+        rays = rays.reshape(-1, 3)
+        starts = np.repeat(position[None], len(rays), axis=0)
         ends = starts + cam.max_range * rays
         hits = []
         for i in range(0, len(rays), 8192):  # PyBullet's batch limit
@@ -406,9 +417,8 @@ class ArmSim:
 
     def _render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cam, c = self.camera, self.client
-        pose = self.camera_pose()
-        rotation = camera_rotation(pose[3:6])
-        eye = pose[:3]
+        eye, orientation = self._camera_frame()
+        rotation = orientation.as_matrix()
         view = c.computeViewMatrix(eye.tolist(), (eye + rotation[:, 0]).tolist(), rotation[:, 2].tolist())
         far = cam.max_range
         projection = c.computeProjectionMatrixFOV(cam.v_fov_deg, cam.width / cam.height, self.near, far)
@@ -425,27 +435,3 @@ class ArmSim:
 
     def close(self) -> None:
         self.client.disconnect()
-
-
-def _quaternion(rotation: np.ndarray) -> list[float]:
-    """``[x, y, z, w]`` of a rotation matrix (PyBullet's order)."""
-    m = rotation
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0:
-        s = 2.0 * math.sqrt(trace + 1.0)
-        return [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    i = int(np.argmax(np.diag(m)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (m[j, i] + m[i, j]) / s
-    q[k] = (m[k, i] + m[i, k]) / s
-    q[3] = (m[k, j] - m[j, k]) / s
-    return q
-
-
-def _angle(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle of the rotation between two rotation matrices (radians)."""
-    cos = (np.trace(a.T @ b) - 1.0) / 2.0
-    return math.acos(max(-1.0, min(1.0, cos)))
