@@ -20,7 +20,7 @@ from pathlib import Path
 import torch
 
 from vpp.scene import PlantParams, SceneConfig, generate_plant, make_scene
-from vpp.scene.templates import load_vg07_6
+from vpp.scene.loaders import load_vg07_6
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "vg07_6"
 

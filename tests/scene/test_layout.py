@@ -176,7 +176,7 @@ def test_default_scene_at_one_centimetre() -> None:
 
 
 def test_vg07_6_scene(vg07_6) -> None:
-    from vpp.scene.templates import load_vg07_6
+    from vpp.scene.loaders import load_vg07_6
 
     plant = load_vg07_6(vg07_6, resolution=RES)
     config = _config(num_plants=4)

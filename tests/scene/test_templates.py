@@ -1,4 +1,9 @@
-"""Plant templates: construction, fruit records, flips/swaps/yaw, and loaded plants."""
+"""Plant templates: construction, fruit records, flips/swaps/yaw, and loaded plants.
+
+Loading runs on files the tests write (binvox by the tests' own writer, ``.bt`` by OctoMap's
+binvox2bt: tests/conftest.py); the tests named ``test_vg07_6_*`` and ``test_the_real_*``
+check the reference plant VG07_6's own numbers and need its files (the ``vg07_6`` fixture).
+"""
 
 from __future__ import annotations
 
@@ -8,16 +13,12 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+import yaml
 from scipy import ndimage
 
 from vpp.scene import PlantParams, PlantTemplate, generate_plant, label_fruits
-from vpp.scene.templates import (
-    VG07_6_FRUIT_SCALE,
-    fruit_stats,
-    load_plant,
-    load_vg07_6,
-    read_fruit_boxes,
-)
+from vpp.scene.fruit_labels import fruit_stats
+from vpp.scene.loaders import VG07_6_FRUIT_SCALE, load_plant, load_vg07_6, read_fruit_boxes
 from vpp.world import GridGeometry, Label, LabelGrid
 from vpp.world.io import voxelize, write_binvox
 
@@ -167,6 +168,47 @@ def test_load_plant_rejects_scale_and_height_together(tmp_path) -> None:
         load_plant(tmp_path / "p.binvox", target_height=0.8, scale=0.01)
 
 
+def test_load_plant_in_inches_with_fruits_in_metres(tmp_path, write_binvox_file, fruit_files) -> None:
+    """VG07_6's arrangement, on made files: the plant binvox in inches, its fruit binvox and
+    fruit boxes in metres about the same origin; fruit_scale aligns them, and the template's
+    source_frame maps the boxes onto its fruits."""
+    inch, step = 0.0254, 0.5  # the plant file: half-inch voxels
+    translate = np.array([-12.0, -12.0, 0.0])  # inches
+    plant = np.zeros((48, 48, 48), dtype=bool)
+    plant[23:25, 23:25, :40] = True  # a stem of 40 voxels: 20 in = 0.508 m
+    # The plant model holds its fruits, as VG07_6's does: each fruit's ball, filled (a little
+    # larger than the fruit file's shell, so the aligned shell lies wholly on plant cells).
+    i, j, k = np.indices(plant.shape)
+    for c, r in zip(fruit_files.centres, fruit_files.radii, strict=True):
+        centre = np.asarray(fruit_files.origin) + (np.asarray(c) + 0.5) * fruit_files.resolution  # metres
+        v = (centre / inch - translate) / step - 0.5  # plant voxels
+        radius = (r + 1.5) * fruit_files.resolution / inch / step
+        plant |= (i - v[0]) ** 2 + (j - v[1]) ** 2 + (k - v[2]) ** 2 <= radius**2
+    write_binvox_file(tmp_path / "plant.binvox", plant, translate, 48 * step)
+    boxes = [{"min": list(lo), "max": list(hi)} for lo, hi in fruit_files.boxes]
+    (tmp_path / "rois.yaml").write_text(yaml.safe_dump(boxes))
+
+    # A few per cent taller than the file's own scale, as VG07_6 is loaded (0.85 m, 0.824 m in inches).
+    t = load_plant(tmp_path / "plant.binvox", fruit_files.binvox, target_height=0.52, fruit_scale=1 / inch)
+    assert t.height == pytest.approx(0.52, abs=0.01)
+    assert t.num_fruits == fruit_files.num_fruits
+    # Aligned, the fruits lie on the plant's own fruit cells: loaded alone, the plant has the
+    # same box (so the same frame), and each ROI cell of t is occupied there. (With 1 / 0.03 for
+    # fruit_scale, 42 % would be.)
+    alone = load_plant(tmp_path / "plant.binvox", target_height=0.52)
+    assert alone.shape == t.shape and alone.box_min == pytest.approx(t.box_min)
+    roi = t.grid.labels == Label.ROI
+    assert bool((alone.grid.labels[roi] == Label.OCCUPIED).all())
+    matched = set()
+    for lo, hi in read_fruit_boxes(tmp_path / "rois.yaml"):
+        tlo, thi = (np.array(p) for p in t.source_frame.fruit_to_template([lo, hi]))
+        k = int(np.argmin([np.linalg.norm(np.array(f.centre) - (tlo + thi) / 2) for f in t.fruits]))
+        matched.add(k)
+        assert np.abs(np.array(t.fruits[k].box_min) - tlo).max() <= 0.015  # resampled: a cell of slack
+        assert np.abs(np.array(t.fruits[k].box_max) - thi).max() <= 0.015
+    assert len(matched) == fruit_files.num_fruits  # one fruit per box
+
+
 def test_read_fruit_boxes_rejects_malformed_yaml(tmp_path) -> None:
     bad = tmp_path / "rois.yaml"
     bad.write_text("- {min: [0, 0], max: [1, 1, 1]}\n")
@@ -176,7 +218,8 @@ def test_read_fruit_boxes_rejects_malformed_yaml(tmp_path) -> None:
 
 # -- the reference plant ----------------------------------------------------------------
 
-# The reference's numbers for VG07_6 at 1 cm and 0.85 m (REFERENCE.md): a 48 x 63 x 85 grid,
+# The reference's numbers for VG07_6 at 1 cm and 0.85 m (docs/paper.md, section "The reference
+# implementation"; the files from github.com/zengxyu/vpp-learning): a 48 x 63 x 85 grid,
 # about 11,300 occupied and 1,970 ROI cells, 7 fruits. The reference voxelized the meshes its
 # own way; resampling the binvox files lands within a few per cent: tolerances below.
 SHAPE_TOL = 1  # cells per axis
@@ -255,6 +298,26 @@ def test_plant_from_grids_names_the_grid_that_does_not_fit():
         plant_from_grids("x", [a, c])
     with pytest.raises(ValueError, match="no grid"):
         plant_from_grids("x", [])
+
+
+def test_octomap_files_of_a_plant_and_its_fruits_become_a_template(
+    tmp_path, write_binvox_file, octomap_bt, fruit_files, fruit_bt
+):
+    from vpp.scene import plant_from_grids
+    from vpp.world.io import read_bt
+
+    # A stem on the fruit file's lattice (1 cm), through the first fruit; OctoMap makes its map.
+    stem = np.zeros_like(fruit_files.occupied)
+    x, y, _ = fruit_files.centres[0]
+    stem[x, y, :] = True
+    binvox = write_binvox_file(tmp_path / "stem.binvox", stem, fruit_files.origin, 0.32)
+    plant = read_bt(octomap_bt(binvox, tmp_path / "stem.bt"))
+    fruits = read_bt(fruit_bt, occupied_label=Label.ROI)
+    template = plant_from_grids("made", [plant, fruits])
+    assert template.count(Label.ROI) == fruits.count(Label.ROI) == int(fruit_files.occupied.sum())
+    assert template.count(Label.OCCUPIED) == int((stem & ~fruit_files.occupied).sum())  # ROI over the stem
+    assert template.count(Label.UNKNOWN) == 0
+    assert template.num_fruits == fruit_files.num_fruits
 
 
 def test_the_real_octomap_fruits_become_the_plants_roi(vg07_6):

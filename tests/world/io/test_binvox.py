@@ -1,4 +1,9 @@
-"""binvox: the real plant and fruit files, units, round trips, and resampling to 1 cm."""
+"""binvox: reading files the tests write, round trips, resampling to 1 cm, and the reference plant's files.
+
+The format tests read files written by the tests' own binvox writer (``write_binvox_file``
+in tests/conftest.py); the tests named ``test_plant_*`` and ``test_fruit_file`` check the
+reference plant VG07_6's own numbers and need its files (the ``vg07_6`` fixture).
+"""
 
 from __future__ import annotations
 
@@ -13,6 +18,49 @@ from vpp.world import GridGeometry, Label, LabelGrid
 from vpp.world.io import FileFormatError, crop, read_binvox, resample, write_binvox
 
 INCH = 0.0254  # VG07_6.binvox's unit, in metres (see test_plant_is_in_inches)
+
+
+def test_header_and_voxels_of_a_written_file(tmp_path, write_binvox_file):
+    # VG07_6's header values (inches, off any lattice), a small random cube of voxels.
+    occupied = np.random.default_rng(5).random((8, 8, 8)) < 0.3
+    path = write_binvox_file(tmp_path / "p.binvox", occupied, (-12.3322, -9.7141, -1.45449), 32.9527)
+    grid = read_binvox(path)
+    assert grid.geometry.shape == (8, 8, 8)
+    assert grid.geometry.origin == pytest.approx((-12.3322, -9.7141, -1.45449))
+    assert grid.geometry.resolution == pytest.approx(32.9527 / 8)
+    assert np.array_equal(grid.labels.numpy() == Label.OCCUPIED, occupied)
+    assert grid.count(Label.FREE) == int((~occupied).sum())
+    assert np.array_equal(read_binvox(path, label=Label.ROI).labels.numpy() == Label.ROI, occupied)
+
+
+def test_a_fruit_file_on_the_centimetre_lattice_reads_in_place(fruit_files):
+    fruits = read_binvox(fruit_files.binvox, label=Label.ROI)
+    assert fruits.geometry.shape == fruit_files.occupied.shape
+    assert fruits.geometry.resolution == pytest.approx(fruit_files.resolution)
+    assert fruits.geometry.origin == pytest.approx(fruit_files.origin)
+    assert np.array_equal(fruits.labels.numpy() == Label.ROI, fruit_files.occupied)
+    assert fruits.count(Label.OCCUPIED) == 0
+
+
+def test_a_plant_in_inches_at_one_centimetre(tmp_path, write_binvox_file):
+    """What test_plant_at_one_centimetre checks of VG07_6, on a made plant in inches: the
+    resampled grid lies on the 1 cm lattice and every file voxel lands in an occupied cell."""
+    occupied = np.zeros((24, 24, 24), dtype=bool)
+    occupied[11:13, 11:13, :20] = True  # a stem
+    occupied[4:20, 12, 14] = True  # a one-voxel-thin branch
+    occupied[6:9, 5:9, 15:18] = True  # a leaf
+    path = write_binvox_file(tmp_path / "inches.binvox", occupied, (-3.1, -2.9, -0.37), 12.0)
+    plant = read_binvox(path)
+    for samples in (2, None):
+        grid = crop(resample(plant, 0.01, scale=INCH, samples=samples))
+        ratio = np.asarray(grid.geometry.origin) / 0.01
+        assert np.allclose(ratio, np.round(ratio), atol=1e-6)
+        centres = plant.geometry.cell_to_world(plant.cells_with(Label.OCCUPIED)) * INCH
+        cells = grid.geometry.world_to_cell(centres)
+        assert bool(grid.geometry.contains_cell(cells).all())
+        assert bool((grid.labels[tuple(cells.T)] == Label.OCCUPIED).all())
+    # 20 voxels of 0.5 in: the stem is 25.4 cm tall, 26 cells at most with the lattice's slack.
+    assert 25 <= grid.geometry.shape[2] <= 27
 
 
 def test_plant_header_geometry(vg07_6):

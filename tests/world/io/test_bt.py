@@ -1,13 +1,15 @@
-"""OctoMap .bt: the real fruit map, round trips, OctoMap's own pruning and OctoMap's acceptance."""
+"""OctoMap .bt: maps OctoMap writes, round trips, OctoMap's own pruning and OctoMap's acceptance.
+
+The format tests read maps that OctoMap itself writes (its ``binvox2bt``, from a binvox the
+tests write: the ``fruit_bt`` and ``octomap_bt`` fixtures of tests/conftest.py). The tests
+named ``test_real_*`` check the reference plant VG07_6's own files (the ``vg07_6`` fixture).
+"""
 
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,13 +20,6 @@ from vpp.world import GridGeometry, Label, LabelGrid
 from vpp.world.io import FileFormatError, crop, read_binvox, read_bt, write_bt
 
 BT = "VG07_6_fruits_0.01.bt"
-
-
-def octomap_tool(name: str) -> str | None:
-    """An OctoMap command-line tool from PATH or beside this interpreter (pip install cmeel-octomap)."""
-    found = shutil.which(name)
-    beside = Path(sys.executable).parent / name
-    return found or (str(beside) if beside.exists() else None)
 
 
 def known_box(labels: np.ndarray) -> tuple[slice, ...]:
@@ -68,30 +63,46 @@ def test_real_fruit_map_lies_in_the_roi_boxes(vg07_6):
     # Every box holds fruit: at least 100 centres each (measured: 155 to 588 per fruit).
     for lo, hi in boxes:
         assert ((centres >= lo - res / 2) & (centres <= hi + res / 2)).all(axis=1).sum() >= 100
-
-
-def test_real_fruit_map_matches_the_fruit_binvox(vg07_6):
-    grid = read_bt(vg07_6 / BT, occupied_label=Label.ROI)
-    # VG07_6_fruits.binvox is already in metres at 0.01 m (dim 200, translate -1, scale 2): no resampling.
-    fruits = read_binvox(vg07_6 / "VG07_6_fruits.binvox", label=Label.ROI)
-    assert fruits.geometry.resolution == pytest.approx(0.01)
-    fruits = crop(fruits, labels=(Label.ROI,))
-    assert fruits.geometry.shape == grid.geometry.shape
-    assert np.allclose(fruits.geometry.origin, grid.geometry.origin, atol=1e-9)
-    assert torch.equal(fruits.labels == Label.ROI, grid.labels == Label.ROI)
     # Range from the reference implementation: ~1,970 ROI cells for the plant at 1 cm (7 fruits);
     # this map holds 1,656 (the fruit binvox's count). A factor ~1.3 either way allows for the
     # two voxelisations differing, but not for a lost fruit or a doubled map.
     assert 1_400 <= grid.count(Label.ROI) <= 2_600
 
 
-def test_real_file_rewritten_byte_for_byte(vg07_6, tmp_path):
-    # The file was written by OctoMap: rebuilding the tree from its cells must give the same
-    # pruning, node order and header (size 2079), hence the same bytes.
-    grid = read_bt(vg07_6 / BT)
+def test_octomap_map_of_a_binvox_reads_as_its_voxels(fruit_files, fruit_bt):
+    grid = read_bt(fruit_bt, occupied_label=Label.ROI)
+    res = grid.geometry.resolution
+    assert res == pytest.approx(0.01)
+    # The origin is on OctoMap's key grid: (key - 32768) * res.
+    ratio = np.asarray(grid.geometry.origin) / res
+    assert np.allclose(ratio, np.round(ratio), atol=1e-6)
+    # binvox2bt marks only the filled voxels: a fruit-only map, the rest unknown.
+    assert grid.count(Label.OCCUPIED) == 0 and grid.count(Label.FREE) == 0
+    # The binvox is already in metres on the 1 cm lattice: no resampling, the same cells.
+    fruits = crop(read_binvox(fruit_files.binvox, label=Label.ROI), labels=(Label.ROI,))
+    assert fruits.geometry.shape == grid.geometry.shape
+    assert np.allclose(fruits.geometry.origin, grid.geometry.origin, atol=1e-9)
+    assert torch.equal(fruits.labels == Label.ROI, grid.labels == Label.ROI)
+    assert grid.count(Label.ROI) == int(fruit_files.occupied.sum())
+
+
+def test_octomap_map_with_free_space_reads_as_the_whole_cube(fruit_files, octomap_bt, tmp_path):
+    path = octomap_bt(fruit_files.binvox, tmp_path / "free.bt", mark_free=True)
+    grid = read_bt(path)
+    assert grid.geometry.shape == fruit_files.occupied.shape
+    assert np.allclose(grid.geometry.origin, fruit_files.origin, atol=1e-9)
+    assert np.array_equal(grid.labels.numpy() == Label.OCCUPIED, fruit_files.occupied)
+    assert np.array_equal(grid.labels.numpy() == Label.FREE, ~fruit_files.occupied)
+
+
+@pytest.mark.parametrize("mark_free", [False, True], ids=["occupied_only", "with_free"])
+def test_octomap_file_rewritten_byte_for_byte(fruit_files, octomap_bt, tmp_path, mark_free):
+    # OctoMap wrote the file: rebuilding the tree from its cells must give the same
+    # pruning, node order and header, hence the same bytes.
+    written = octomap_bt(fruit_files.binvox, tmp_path / "octomap.bt", mark_free=mark_free)
     out = tmp_path / "again.bt"
-    write_bt(out, grid)
-    assert out.read_bytes() == (vg07_6 / BT).read_bytes()
+    write_bt(out, read_bt(written))
+    assert out.read_bytes() == written.read_bytes()
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -181,10 +192,7 @@ def test_large_grid_is_fast(tmp_path):
     assert elapsed < 15.0  # about 1 s on one core; generous for loaded CI machines
 
 
-@pytest.mark.skipif(
-    octomap_tool("convert_octree") is None, reason="OctoMap's convert_octree not found (pip install cmeel-octomap)"
-)
-def test_octomap_reads_our_files(tmp_path, vg07_6):
+def test_octomap_reads_our_files(tmp_path, octomap_tool, fruit_bt):
     """OctoMap's convert_octree reads each file (header, tree, node count) and writes it back:
     it must succeed and, having pruned the tree itself, write exactly our bytes."""
     tool = octomap_tool("convert_octree")
@@ -193,7 +201,7 @@ def test_octomap_reads_our_files(tmp_path, vg07_6):
         files.append(tmp_path / f"ours_{seed}.bt")
         write_bt(files[-1], random_grid(seed))
     files.append(tmp_path / "fruits_ours.bt")
-    write_bt(files[-1], read_bt(vg07_6 / BT))
+    write_bt(files[-1], read_bt(fruit_bt))
     for path in files:
         out = path.with_name(path.stem + "_octomap.bt")
         run = subprocess.run([tool, str(path), str(out)], capture_output=True, text=True, timeout=60)

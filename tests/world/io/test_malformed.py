@@ -1,12 +1,14 @@
 """Malformed files: every reader returns a grid or raises a ValueError naming the file, nothing else.
 
-Hypothesis corrupts the real files (byte flips, truncation, insertions, random tails) and a
-small mesh; example counts are kept low so the suite stays fast.
+Hypothesis corrupts small files the tests make (byte flips, truncation, insertions, random
+tails): a binvox of the tests' own writer, a ``.bt`` that OctoMap's binvox2bt wrote from it
+(tests/conftest.py), and a small mesh; example counts are kept low so the suite stays fast.
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -66,15 +68,20 @@ def header_length(data: bytes) -> int:
 
 
 @pytest.fixture(scope="module")
-def real_files(request) -> dict[str, bytes]:
-    folder = request.getfixturevalue("vg07_6")
-    return {name: (folder / name).read_bytes() for name in ("VG07_6_fruits_0.01.bt", "VG07_6_fruits.binvox")}
+def bt_file(fruit_bt) -> bytes:
+    """A real OctoMap file: binvox2bt's map of the tests' fruit binvox."""
+    return fruit_bt.read_bytes()
+
+
+@pytest.fixture(scope="module")
+def binvox_file(fruit_files) -> bytes:
+    return fruit_files.binvox.read_bytes()
 
 
 @FUZZ
 @given(data=st.data())
-def test_corrupted_bt(tmp_path, real_files, data):
-    original = real_files["VG07_6_fruits_0.01.bt"]
+def test_corrupted_bt(tmp_path, bt_file, data):
+    original = bt_file
     path = tmp_path / "corrupt.bt"
     path.write_bytes(apply(original, data.draw(corruptions(len(original), header_length(original)))))
     check(lambda p: read_bt(p, max_cells=MAX_CELLS), path)
@@ -82,8 +89,8 @@ def test_corrupted_bt(tmp_path, real_files, data):
 
 @FUZZ
 @given(data=st.data())
-def test_corrupted_binvox(tmp_path, real_files, data):
-    original = real_files["VG07_6_fruits.binvox"]
+def test_corrupted_binvox(tmp_path, binvox_file, data):
+    original = binvox_file
     path = tmp_path / "corrupt.binvox"
     path.write_bytes(apply(original, data.draw(corruptions(len(original), header_length(original)))))
     check(lambda p: read_binvox(p, max_cells=MAX_CELLS), path)
@@ -129,38 +136,66 @@ def test_corrupted_mesh(tmp_path, small_meshes, suffix, data):
     check(lambda p: load_mesh(p, 0.02, fill=True, max_cells=1_000_000), path)
 
 
-def test_specific_errors_name_the_problem(tmp_path, real_files):
-    bt = real_files["VG07_6_fruits_0.01.bt"]
-    binvox = real_files["VG07_6_fruits.binvox"]
-    cases = [
-        ("a.bt", b"# Octomap OcTree file\n" + bt[29:], read_bt, "not an OctoMap binary file"),
-        ("b.bt", bt.replace(b"id OcTree\n", b""), read_bt, "lacks the 'id' line"),
-        ("c.bt", bt.replace(b"res 0.01", b"res -1"), read_bt, "resolution must be positive"),
-        ("d.bt", bt.replace(b"id OcTree", b"id CountingOcTree"), read_bt, "unsupported tree type"),
-        ("e.bt", bt[:-7], read_bt, "truncated"),
-        ("f.bt", bt + b"\x00\x00", read_bt, "trailing garbage"),
-        ("g.bt", bt.replace(b"size 2079", b"size 2080"), read_bt, "size 2080 but the tree has 2079"),
-        (
-            "h.bt",
-            b"# Octomap OcTree binary file\nid OcTree\nsize 17\nres 1\ndata\n" + b"\x03\x00" * 17,
-            read_bt,
-            "depth 16",
-        ),
-        ("a.binvox", b"#binvox 2\n" + binvox[10:], read_binvox, "not a binvox v1 file"),
-        ("b.binvox", binvox.replace(b"scale 2\n", b""), read_binvox, "lacks the 'scale' line"),
-        ("c.binvox", binvox.replace(b"dim 200 200 200", b"dim 200 200"), read_binvox, "wrong dim"),
-        ("d.binvox", binvox[:-2], read_binvox, "truncated"),
-        ("e.binvox", binvox[:-1], read_binvox, "odd number of bytes"),
-        ("f.binvox", binvox + b"\x00\x05", read_binvox, "trailing garbage"),
-        ("g.binvox", binvox[:-1] + b"\xff", read_binvox, "count overflow"),
-        ("h.binvox", binvox[:-2] + b"\x07" + binvox[-1:], read_binvox, "value 7"),
-        ("i.binvox", binvox.replace(b"translate", b"translate\xff"), read_binvox, "non-ASCII"),
-    ]
+def _assert_errors(tmp_path: Path, cases: list[tuple[str, bytes, Callable[[Path], object], str]]) -> None:
+    """Each case's file makes its reader raise a FileFormatError naming the file, then the reason."""
     for name, content, reader, reason in cases:
         path = tmp_path / name
         path.write_bytes(content)
         with pytest.raises(FileFormatError, match=re.escape(str(path)) + ".*" + re.escape(reason)):
             reader(path)
+
+
+def test_specific_bt_errors_name_the_problem(tmp_path, bt_file):
+    bt = bt_file
+    size = int(re.search(rb"\nsize (\d+)\n", bt).group(1))
+    magic = b"# Octomap OcTree binary file\n"
+    assert bt.startswith(magic) and b"res 0.01\n" in bt
+    _assert_errors(
+        tmp_path,
+        [
+            ("a.bt", b"# Octomap OcTree file\n" + bt[len(magic) :], read_bt, "not an OctoMap binary file"),
+            ("b.bt", bt.replace(b"id OcTree\n", b""), read_bt, "lacks the 'id' line"),
+            ("c.bt", bt.replace(b"res 0.01", b"res -1"), read_bt, "resolution must be positive"),
+            ("d.bt", bt.replace(b"id OcTree", b"id CountingOcTree"), read_bt, "unsupported tree type"),
+            ("e.bt", bt[:-7], read_bt, "truncated"),
+            ("f.bt", bt + b"\x00\x00", read_bt, "trailing garbage"),
+            (
+                "g.bt",
+                bt.replace(b"size %d" % size, b"size %d" % (size + 1)),
+                read_bt,
+                f"size {size + 1} but the tree has {size}",
+            ),
+            (
+                "h.bt",
+                b"# Octomap OcTree binary file\nid OcTree\nsize 17\nres 1\ndata\n" + b"\x03\x00" * 17,
+                read_bt,
+                "depth 16",
+            ),
+        ],
+    )
+
+
+def test_specific_binvox_errors_name_the_problem(tmp_path, binvox_file):
+    binvox = binvox_file
+    assert b"\ndim 32 32 32\n" in binvox and b"\nscale 0.32\n" in binvox
+    assert binvox[-1] < 255, "the last run must be short, for the count overflow below"
+    _assert_errors(
+        tmp_path,
+        [
+            ("a.binvox", b"#binvox 2\n" + binvox[10:], read_binvox, "not a binvox v1 file"),
+            ("b.binvox", binvox.replace(b"scale 0.32\n", b""), read_binvox, "lacks the 'scale' line"),
+            ("c.binvox", binvox.replace(b"dim 32 32 32", b"dim 32 32"), read_binvox, "wrong dim"),
+            ("d.binvox", binvox[:-2], read_binvox, "truncated"),
+            ("e.binvox", binvox[:-1], read_binvox, "odd number of bytes"),
+            ("f.binvox", binvox + b"\x00\x05", read_binvox, "trailing garbage"),
+            ("g.binvox", binvox[:-1] + b"\xff", read_binvox, "count overflow"),
+            ("h.binvox", binvox[:-2] + b"\x07" + binvox[-1:], read_binvox, "value 7"),
+            ("i.binvox", binvox.replace(b"translate", b"translate\xff"), read_binvox, "non-ASCII"),
+        ],
+    )
+
+
+def test_missing_files_name_the_path(tmp_path):
     for reader in (read_bt, read_binvox):
         with pytest.raises(FileNotFoundError, match="absent"):
             reader(tmp_path / "absent")
