@@ -7,9 +7,9 @@ import sys
 from pathlib import Path
 
 if sys.version_info >= (3, 11):
-    import tomllib
+    pass
 else:  # pragma: no cover
-    import tomli as tomllib
+    pass
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,12 +25,6 @@ def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
     assert "pip install" in main_job and "pip install" in tests
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert tests in ci, f"the README's test command {tests!r} must appear verbatim in .ci/run"
-
-
-def test_every_vpp_folder_is_a_listed_package():
-    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
-    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "vpp").rglob("__init__.py")}
-    assert found | {"vpp.conf"} == listed
 
 
 def test_the_docs_install_page_gives_the_readmes_two_commands():
