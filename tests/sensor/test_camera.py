@@ -173,17 +173,16 @@ def test_scan_argument_errors():
         DepthCamera(depth_noise_std=-0.1)
 
 
-def test_cuda_scan_matches_cpu():
-    if not torch.cuda.is_available():
-        pytest.skip("no CUDA device on this machine")
+def test_scan_matches_cpu(device):
+    """A scan on ``device`` gives the CPU's depth, counts and belief (on the CPU: the same run twice)."""
     truth = wall_world(Label.ROI)
     cam = DepthCamera(PinholeCamera(width=16, height=12))
     pose = (torch.tensor([[0.3, 1.0, 0.5]]), torch.tensor([[0.2, 0.1, 0.0]]))
     scans = []
-    for device in ("cpu", "cuda"):
-        belief = BeliefMap(GEO, batch_size=1, device=device)
+    for on in ("cpu", device):
+        belief = BeliefMap(GEO, batch_size=1, device=on)
         belief.reset(truth)
-        scan = cam.scan(belief, pose[0].to(device), pose[1].to(device))
+        scan = cam.scan(belief, pose[0].to(on), pose[1].to(on))
         scans.append((scan.depth.cpu(), scan.new_counts.cpu(), belief.labels().cpu()))
     for x, y in zip(*scans, strict=True):
         torch.testing.assert_close(x, y)

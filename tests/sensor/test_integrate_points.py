@@ -26,24 +26,26 @@ def random_scene(gen: torch.Generator, batch: int):
     return origins, dirs, distance, is_roi
 
 
+# ``atomic``: None passes the device's own way (plain stores on the CPU, a compare-and-swap
+# on CUDA); True forces the compare-and-swap, which on the CPU tests the CUDA logic.
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), scans=st.integers(1, 4), atomic=st.booleans())
-def test_kernel_insertion_equals_reference(seed, scans, atomic):
+@given(seed=st.integers(0, 2**31 - 1), scans=st.integers(1, 4), atomic=st.sampled_from([None, True]))
+def test_kernel_insertion_equals_reference(seed, scans, atomic, device):
     gen = torch.Generator().manual_seed(seed)
-    fast = BeliefMap(GEO, batch_size=2, mode="probabilistic")
+    fast = BeliefMap(GEO, batch_size=2, mode="probabilistic", device=device)
     slow = BeliefMap(GEO, batch_size=2, mode="probabilistic")
     apply = depth_camera.apply_misses
     for _ in range(scans):
         scan = random_scene(gen, 2)
         depth_camera.apply_misses = lambda *a, **k: apply(*a, **k, atomic=atomic)
         try:
-            got = integrate_points(fast, *scan, max_range=1.5)
+            got = integrate_points(fast, *(t.to(device) for t in scan), max_range=1.5)
         finally:
             depth_camera.apply_misses = apply
         expected = integrate_points_reference(slow, *scan, max_range=1.5)
-        assert torch.equal(got, expected)
-        assert torch.equal(fast.occupancy, slow.occupancy)
-        assert torch.equal(fast.roi, slow.roi)
+        assert torch.equal(got.cpu(), expected)
+        assert torch.equal(fast.occupancy.cpu(), slow.occupancy)
+        assert torch.equal(fast.roi.cpu(), slow.roi)
         assert not (fast.occupancy & SCAN_FLAG).any()
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import pytest
 import torch
 from hypothesis import given, settings
@@ -22,6 +24,11 @@ def _rays(gen: torch.Generator, geometry: GridGeometry, batch: int, rays: int, s
     origins = lower + size * (0.5 + (torch.rand(batch, 3, generator=gen, dtype=torch.float64) - 0.5) * spread)
     dirs = torch.randn(batch, rays, 3, generator=gen, dtype=torch.float64)
     return origins, dirs / dirs.norm(dim=-1, keepdim=True)
+
+
+def _on(device: str) -> Callable[[torch.Tensor | None], torch.Tensor | None]:
+    """Moves a tensor (or ``None``) to ``device``: the kernel runs there, the reference on the CPU."""
+    return lambda t: None if t is None else t.to(device)
 
 
 def _cells(gen: torch.Generator, batch: int, n: int, codes: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -45,20 +52,21 @@ def _cells(gen: torch.Generator, batch: int, n: int, codes: bool) -> tuple[torch
     segments=st.integers(1, 6),
     max_distance=st.floats(0.05, 1.5),
 )
-def test_kernel_equals_reference(seed, codes, spread, segments, max_distance):
+def test_kernel_equals_reference(seed, codes, spread, segments, max_distance, device):
     gen = torch.Generator().manual_seed(seed)
     batch, rays = 3, 64
     cells, roi = _cells(gen, batch, GEOMETRY.num_cells, codes)
     origins, dirs = _rays(gen, GEOMETRY, batch, rays, spread)
+    on = _on(device)
     before = cells.clone()
-    got = segment_histogram(cells, GEOMETRY, origins, dirs, max_distance, segments, roi_codes=roi)
+    got = segment_histogram(on(cells), GEOMETRY, on(origins), on(dirs), max_distance, segments, roi_codes=on(roi))
     want = segment_histogram_reference(cells, GEOMETRY, origins, dirs, max_distance, segments, roi_codes=roi)
     assert got.dtype == torch.int32 and got.shape == (batch, rays, segments, 4)
-    assert torch.equal(got, want)
+    assert torch.equal(got.cpu(), want)
     assert torch.equal(cells, before)  # read only
 
 
-def test_axis_aligned_rays_and_float32_inputs():
+def test_axis_aligned_rays_and_float32_inputs(device):
     """Rays along the grid axes from cell corners (ties everywhere) still agree, and float32 is accepted."""
     gen = torch.Generator().manual_seed(3)
     cells, _ = _cells(gen, 2, GEOMETRY.num_cells, codes=False)
@@ -66,11 +74,12 @@ def test_axis_aligned_rays_and_float32_inputs():
     dirs = torch.cat((axes, torch.nn.functional.normalize(torch.tensor([[1.0, 1.0, 0.0], [1.0, -1.0, 1.0]]))))
     dirs = dirs.expand(2, -1, -1).contiguous()
     corner = torch.tensor(GEOMETRY.origin) + 0.05 * torch.tensor([[10.0, 8.0, 6.0], [0.0, 0.0, 0.0]])
-    got = segment_histogram(cells, GEOMETRY, corner, dirs, 0.8, 3)
-    assert torch.equal(got, segment_histogram_reference(cells, GEOMETRY, corner, dirs, 0.8, 3))
+    on = _on(device)
+    got = segment_histogram(on(cells), GEOMETRY, on(corner), on(dirs), 0.8, 3)
+    assert torch.equal(got.cpu(), segment_histogram_reference(cells, GEOMETRY, corner, dirs, 0.8, 3))
 
 
-def test_hand_counted_row():
+def test_hand_counted_row(device):
     """A 4-cell row of 1 m cells, a ray from the first cell's centre to 2.2 m, two segments of 1.1 m."""
     geometry = GridGeometry((0.0, 0.0, 0.0), 1.0, (4, 1, 1))
     cells = torch.tensor([[0x81, 0x83, 0x02, 0x82]], dtype=torch.uint8)  # free, ROI, unknown, occupied
@@ -78,11 +87,12 @@ def test_hand_counted_row():
     direction = torch.tensor([[[1.0, 0.0, 0.0]]])
     # Cells 0 (mid 0.25 m) and 1 (mid 1.0 m) in segment 0; cell 2 (1.5 .. 2.2 m, mid 1.85 m) in segment 1.
     expected = torch.tensor([[[[0, 1, 0, 1], [1, 0, 0, 0]]]], dtype=torch.int32)
-    for fn in (segment_histogram, segment_histogram_reference):
-        assert torch.equal(fn(cells, geometry, origin, direction, 2.2, 2), expected)
+    assert torch.equal(segment_histogram_reference(cells, geometry, origin, direction, 2.2, 2), expected)
+    on = _on(device)
+    assert torch.equal(segment_histogram(on(cells), geometry, on(origin), on(direction), 2.2, 2).cpu(), expected)
     # Looking away from the grid from outside it: nothing.
     outside = torch.tensor([[-1.0, 0.5, 0.5]])
-    assert segment_histogram(cells, geometry, outside, -direction, 2.2, 2).sum() == 0
+    assert segment_histogram(on(cells), geometry, on(outside), on(-direction), 2.2, 2).sum() == 0
 
 
 def test_traversal_exit_distances():

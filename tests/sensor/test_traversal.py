@@ -121,27 +121,34 @@ def test_axis_parallel_and_outside_rays():
     assert (t.env == 2).sum() == 0  # passes beside the grid
 
 
+# ``atomic``: None marks the device's own way (plain stores on the CPU, atomics on CUDA);
+# True forces atomics, which on the CPU tests the CUDA logic. Plain stores on CUDA would
+# race, so they are never forced.
+ATOMIC = [None, True]
+
+
 @settings(max_examples=20, deadline=None)
 @given(
     seed=st.integers(0, 2**31 - 1),
     shape=grids,
     solid=st.sampled_from([0.0, 0.02, 0.2]),
     res=st.sampled_from([0.01, 0.1]),
-    atomic=st.booleans(),
+    atomic=st.sampled_from(ATOMIC),
 )
-def test_kernel_equals_reference(seed, shape, solid, res, atomic):
+def test_kernel_equals_reference(seed, shape, solid, res, atomic, device):
     gen = torch.Generator().manual_seed(seed)
     geometry = GridGeometry((0.3, -0.2, 0.1), res, shape)
     batch, rays = 3, 17
     labels = random_world(gen, shape, batch, solid)
     origins, dirs = random_rays(gen, geometry, batch, rays, inside=bool(seed % 2))
     length = float(torch.rand(1, generator=gen)) * 2 * max(geometry.size)
-    world = pack_labels(labels)
-    cast = cast_rays(world, geometry, origins, dirs, length, mark=True, atomic=atomic)
+    world = pack_labels(labels.to(device))
+    cast = cast_rays(world, geometry, origins.to(device), dirs.to(device), length, mark=True, atomic=atomic)
+    world = world.cpu()
     ref = traverse(geometry, origins.unsqueeze(1), dirs, length, stop=labels >= Label.OCCUPIED)
     ref_label = torch.where(ref.hit_flat >= 0, labels.reshape(batch, -1).gather(1, ref.hit_flat.clamp(min=0)), 0)
-    assert torch.equal(cast.label, ref_label.to(torch.uint8))
-    torch.testing.assert_close(cast.distance, ref.hit_distance, rtol=0, atol=1e-12)
+    assert torch.equal(cast.label.cpu(), ref_label.to(torch.uint8))
+    torch.testing.assert_close(cast.distance.cpu(), ref.hit_distance, rtol=0, atol=1e-12)
     n = geometry.num_cells
     for b in range(batch):
         visited = torch.unique(ref.flat[ref.env == b])
@@ -151,29 +158,29 @@ def test_kernel_equals_reference(seed, shape, solid, res, atomic):
         assert cast.new_counts[b].tolist() == expected.tolist()
 
 
-@pytest.mark.parametrize("atomic", [False, True])
-def test_kernel_counts_each_cell_once_and_marks_nothing_twice(atomic):
+@pytest.mark.parametrize("atomic", ATOMIC)
+def test_kernel_counts_each_cell_once_and_marks_nothing_twice(atomic, device):
     geometry = GridGeometry((0.0, 0.0, 0.0), 0.05, (20, 20, 10))
     labels = torch.full((1, 20, 20, 10), int(Label.FREE), dtype=torch.uint8)
-    world = pack_labels(labels)
+    world = pack_labels(labels.to(device))
     origin = torch.tensor([[0.5, 0.5, 0.25]])
     dirs = torch.tensor([[1.0, 0.3, 0.1]]).expand(1, 50, 3)  # 50 copies of one ray
     dirs = dirs / dirs.norm(dim=-1, keepdim=True)
-    first = cast_rays(world, geometry, origin, dirs, 2.0, mark=True, atomic=atomic)
+    first = cast_rays(world, geometry, origin.to(device), dirs.to(device), 2.0, mark=True, atomic=atomic)
     single = traverse(geometry, origin.unsqueeze(1), dirs[:, :1], 2.0)
     assert int(first.new_counts.sum()) == single.flat.numel()
-    again = cast_rays(world, geometry, origin, dirs, 2.0, mark=True, atomic=atomic)
+    again = cast_rays(world, geometry, origin.to(device), dirs.to(device), 2.0, mark=True, atomic=atomic)
     assert int(again.new_counts.sum()) == 0
 
 
-def test_kernel_shares_one_world_without_marking():
+def test_kernel_shares_one_world_without_marking(device):
     geometry = GridGeometry((0.0, 0.0, 0.0), 0.1, (10, 10, 10))
     labels = torch.full((1, 10, 10, 10), int(Label.FREE), dtype=torch.uint8)
     labels[0, 7] = Label.ROI
-    world = pack_labels(labels)
-    origins = torch.tensor([[0.05, 0.5, 0.5], [0.25, 0.5, 0.5]])
-    dirs = torch.tensor([[[1.0, 0.0, 0.0]], [[1.0, 0.0, 0.0]]])
-    cast = cast_rays(world, geometry, origins, dirs, 5.0, world_index=torch.zeros(2, dtype=torch.long))
-    torch.testing.assert_close(cast.distance, torch.tensor([[0.65], [0.45]], dtype=torch.float64))
+    world = pack_labels(labels.to(device))
+    origins = torch.tensor([[0.05, 0.5, 0.5], [0.25, 0.5, 0.5]], device=device)
+    dirs = torch.tensor([[[1.0, 0.0, 0.0]], [[1.0, 0.0, 0.0]]], device=device)
+    cast = cast_rays(world, geometry, origins, dirs, 5.0, world_index=torch.zeros(2, dtype=torch.long, device=device))
+    torch.testing.assert_close(cast.distance.cpu(), torch.tensor([[0.65], [0.45]], dtype=torch.float64))
     assert cast.label.tolist() == [[3], [3]]
     assert int(cast.new_counts.sum()) == 0 and int((world >= 0x80).sum()) == 0
