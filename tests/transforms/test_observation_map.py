@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import math
+from functools import partial
+from typing import ClassVar
 
 import pytest
 import torch
+from _transform_checks import TransformChecks, base_env, geometry, parallel_env
 from tensordict import TensorDict
-from torchrl.data import Composite
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Composite, LazyTensorStorage, ReplayBuffer
+from torchrl.envs import Compose, ExcludeTransform, SerialEnv, TransformedEnv
+from torchrl.envs.utils import check_env_specs
 
+from vpp.models import OModule
 from vpp.transforms import ObservationMap, shares_from_counts, sphere_directions
 from vpp.world import BeliefMap, GridGeometry, Label
 from vpp.world.belief import CODE_ZERO, KNOWN_BIT
@@ -186,3 +194,139 @@ def test_uint8_map_spec_and_a_segment_too_long_for_a_byte_is_refused():
         ObservationMap(fine, segments=2, max_distance=2.0, dtype="uint8")
     with pytest.raises(ValueError, match="dtype"):
         ObservationMap(GEOMETRY, dtype="float16")
+
+
+# ---------------------------------------------------------------- TorchRL's per-transform checklist
+
+
+def _small_map(geometry: GridGeometry, dtype: str = "float32") -> ObservationMap:
+    """A coarse map (8 x 4 cells, 2 segments): the checks are about wiring, not resolution."""
+    return ObservationMap(geometry, azimuth_bins=8, polar_bins=4, segments=2, max_distance=1.0, dtype=dtype)
+
+
+def _map_in_worker() -> TransformedEnv:
+    """A ParallelEnv worker as make_env builds it: the map, then the belief dropped."""
+    base = base_env(1)
+    return TransformedEnv(base, Compose(_small_map(base.geometry), ExcludeTransform("belief")))
+
+
+def _storage(belief: BeliefMap) -> dict[str, torch.Tensor]:
+    """The belief's storage tensors (copies), as ObservationMap reads them under ``belief``."""
+    if belief.mode == "ideal":
+        return {"world": belief.world.clone()}
+    return {"occupancy": belief.occupancy.clone(), "roi": belief.roi.clone()}
+
+
+class TestObservationMapChecks(TransformChecks):
+    """ObservationMap reads the env's belief by reference (non-tensor data under ``belief``), or
+    its storage tensors; where the belief cannot travel by reference the checks say so."""
+
+    not_applicable: ClassVar[dict[str, str]] = {
+        "test_trans_parallel_env_check": "a ParallelEnv's workers cannot pass their BeliefMap by reference (and a "
+        "stack of them is refused, see test_trans_serial_env_check): the map is made inside each worker "
+        "(test_parallel_trans_env_check), as make_env does",
+        "test_transform_inverse": "it writes an observation only: no in_keys_inv, nothing to invert",
+    }
+
+    @classmethod
+    def make_transform(cls, geometry):
+        return _small_map(geometry)
+
+    @classmethod
+    def companions(cls, geometry):
+        # make_env's order: the belief grid must not reach collectors or buffers
+        return [ExcludeTransform("belief"), *super().companions(geometry)]
+
+    @pytest.mark.parametrize(("mode", "dtype"), [("ideal", "uint8"), ("probabilistic", "float32")])
+    def test_single_trans_env_check_other_beliefs_and_dtypes(self, mode, dtype):
+        base = base_env(2, belief_mode=mode)
+        check_env_specs(TransformedEnv(base, _small_map(base.geometry, dtype)))
+
+    def test_parallel_trans_env_check(self):
+        env = parallel_env(2, _map_in_worker)
+        try:
+            check_env_specs(env)
+            assert "belief" not in env.observation_spec  # the grid stays in the worker
+            assert env.observation_spec["observation_map"].shape == (2, 1, 8, 4, 8)
+        finally:
+            env.close()
+
+    def test_trans_serial_env_check(self):
+        """Refused, not supported: a SerialEnv of P3D envs hands out a stack of the workers'
+        beliefs, one BeliefMap each, which ObservationMap does not read; it goes inside each
+        env instead (test_serial_trans_env_check)."""
+        env = TransformedEnv(SerialEnv(2, partial(base_env, 1)), _small_map(geometry()))
+        try:
+            with pytest.raises(KeyError, match="no belief under 'belief'"):
+                env.reset()
+        finally:
+            env.close()
+
+    def test_transform_no_env(self):
+        base = base_env(2)
+        start = base.reset()
+        transform = self.make_transform(base.geometry)
+        by_reference = TensorDict({"pose": start["pose"]}, batch_size=[2])
+        by_reference.set_non_tensor("belief", base.belief)
+        out = transform(by_reference)["observation_map"]
+        spec = transform.transform_observation_spec(Composite(shape=(2,)))["observation_map"]
+        assert spec.is_in(out) and out.sum() > 0
+        # the storage tensors give the same map, and so does a nested batch (2, 1) of them
+        stored = TensorDict({"pose": start["pose"], "belief": _storage(base.belief)}, batch_size=[2])
+        assert torch.equal(transform(stored)["observation_map"], out)
+        nested = stored.unsqueeze(1)
+        assert torch.equal(transform(nested)["observation_map"], out.unsqueeze(1))
+
+    def test_transform_compose(self):
+        base = base_env(2)
+        start = base.reset()
+        td = TensorDict({"pose": start["pose"]}, batch_size=[2])
+        td.set_non_tensor("belief", base.belief)
+        alone = self.make_transform(base.geometry)(td.clone())["observation_map"]
+        out = Compose(self.make_transform(base.geometry), ExcludeTransform("belief"))(td)
+        assert torch.equal(out["observation_map"], alone)
+        assert "belief" not in out
+
+    @pytest.mark.parametrize("mode", ["ideal", "probabilistic"])
+    def test_transform_env(self, mode):
+        env = TransformedEnv(base_env(2, belief_mode=mode), self.make_transform(geometry()))
+        transform = self.make_transform(geometry())
+
+        def by_hand(pose: torch.Tensor) -> torch.Tensor:
+            belief = env.base_env.belief  # the belief as it is now, through its storage tensors
+            return transform(TensorDict({"pose": pose, "belief": _storage(belief)}, batch_size=[2]))["observation_map"]
+
+        td = env.reset()
+        assert torch.equal(td["observation_map"], by_hand(td["pose"]))  # the reset's first frame
+        for _ in range(2):
+            td = env.rand_step(td)
+            assert torch.equal(td["next", "observation_map"], by_hand(td["next", "pose"]))  # after the move
+            td = td["next"]
+
+    def test_transform_model(self):
+        """Before the Q-network's O-module: the uint8 counts map and the float32 shares map
+        give it the same features, bit for bit."""
+        base = base_env(2)
+        start = base.reset()
+        td = TensorDict({"pose": start["pose"]}, batch_size=[2])
+        td.set_non_tensor("belief", base.belief)
+        torch.manual_seed(0)
+        reader = TensorDictModule(OModule((8, 4, 8), fc=(16,)), in_keys=["observation_map"], out_keys=["features"])
+        shares = nn.Sequential(_small_map(base.geometry), reader)(td.clone())["features"]
+        counts = nn.Sequential(_small_map(base.geometry, "uint8"), reader)(td.clone())["features"]
+        assert shares.shape == (2, 16) and torch.equal(shares, counts)
+
+    def test_transform_rb(self):
+        """A buffer of poses and belief snapshots (storage tensors: a BeliefMap by reference
+        would change under it) makes the map at sampling time: the one the env made."""
+        env = TransformedEnv(base_env(2), self.make_transform(geometry()))
+        td, rows = env.reset(), []
+        for _ in range(3):
+            belief = _storage(env.base_env.belief)
+            rows.append(TensorDict({"pose": td["pose"], "belief": belief, "online": td["observation_map"]}, [2]))
+            td = env.rand_step(td)["next"]
+        buffer = ReplayBuffer(storage=LazyTensorStorage(6), transform=self.make_transform(geometry()))
+        buffer.extend(torch.cat(rows))
+        sample = buffer.sample(4)
+        assert sample["observation_map"].shape == (4, 8, 4, 8)
+        assert torch.equal(sample["observation_map"], sample["online"])

@@ -37,8 +37,11 @@ class VisitMap(Transform):
         geometry: the world grid.
         block_cells: block edge in cells.
         radius: blocks marked on each side of the camera's block.
-        pose_key: the camera pose ``(B, 6)``; its first three entries are the position.
-        out_key: where the count ``(B, 1)`` int64 goes.
+        pose_key: the camera pose ``(*batch, 6)``; its first three entries are the position.
+        out_key: where the count ``(*batch, 1)`` int64 goes.
+
+    Any batch shape works (a batched env of batched envs, ``SerialEnv(N, P3DEnv(B))``, has
+    ``(N, B)``): its environments are counted as one flat row each.
     """
 
     def __init__(
@@ -56,7 +59,7 @@ class VisitMap(Transform):
         self.block_cells = int(block_cells)
         self.radius = int(radius)
         self.blocks = tuple(math.ceil(n / block_cells) for n in geometry.shape)
-        self.visited: torch.Tensor | None = None  # (B, *blocks) bool, made on first use
+        self.visited: torch.Tensor | None = None  # (flat batch, *blocks) bool, made on first use
         span = torch.arange(-radius, radius + 1)
         self._offsets = torch.stack(torch.meshgrid(span, span, span, indexing="ij"), dim=-1).reshape(-1, 3)
 
@@ -66,6 +69,9 @@ class VisitMap(Transform):
         return self.visited
 
     def _mark(self, pose: torch.Tensor) -> torch.Tensor:
+        """Marks the blocks around each pose ``(*batch, 6)``; the new ones per env ``(*batch, 1)``."""
+        batch = pose.shape[:-1]
+        pose = pose.reshape(-1, pose.shape[-1])
         visited = self._state(pose.shape[0], pose.device)
         cells = self.geometry.world_to_cell(pose[:, :3].to(torch.float64))
         block = torch.div(cells, self.block_cells, rounding_mode="floor")
@@ -79,7 +85,7 @@ class VisitMap(Transform):
         visited[index] = True
         counts = torch.zeros(pose.shape[0], 1, dtype=torch.int64, device=pose.device)
         counts.index_add_(0, env, new.to(torch.int64).unsqueeze(-1))
-        return counts
+        return counts.reshape(*batch, 1)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         next_tensordict.set(self.out_keys[0], self._mark(next_tensordict.get(self.in_keys[0])))
@@ -91,7 +97,7 @@ class VisitMap(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         pose = tensordict_reset.get(self.in_keys[0])
-        visited = self._state(pose.shape[0], pose.device)
+        visited = self._state(pose[..., 0].numel(), pose.device)
         reset = tensordict.get("_reset", None) if tensordict is not None else None
         if reset is None:
             visited.zero_()
@@ -99,7 +105,7 @@ class VisitMap(Transform):
             visited[reset.reshape(-1).to(visited.device)] = False
         # The start position counts as visited; the reset itself is rewarded with nothing.
         self._mark(pose)
-        tensordict_reset.set(self.out_keys[0], torch.zeros(pose.shape[0], 1, dtype=torch.int64, device=pose.device))
+        tensordict_reset.set(self.out_keys[0], torch.zeros(*pose.shape[:-1], 1, dtype=torch.int64, device=pose.device))
         return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
