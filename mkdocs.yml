@@ -26,6 +26,7 @@ nav:
       - 6. SLURM sweeps and GPU training: tutorials/cluster-and-gpu.md
       - 7. The gymnasium adapter with Stable-Baselines3: tutorials/gymnasium.md
   - Results: results.md
+  - The paper and its reference code: paper.md
   - Reference:
       - Configuration: reference/config.md
       - API:

@@ -1,5 +1,11 @@
-"""DESIGN.md's layering: a module imports only from its own layer and the ones below, and
-nothing below the entry points imports Hydra."""
+"""The layering of the docs' Architecture page (docs/architecture.md): a module imports only
+from its own layer and the ones below, and nothing below the entry points imports Hydra.
+
+Layers are vpp's subpackages, bottom to top as in ``LAYERS``; the top-level modules
+(``vpp/make.py``, ``vpp/gym.py``) sit above them and are checked for Hydra only; the entry
+points (``vpp/train.py``, ``vpp/evaluate.py``, ``vpp/demo.py``) may import anything. The
+docs' scripts (``docs/scripts/``) are not part of the package and not checked.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +15,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "vpp"
-#: Bottom to top. Entry points (``vpp/demo.py``, later train/evaluate) sit above all.
+#: Bottom to top. The entry points (``vpp/demo.py``, ``vpp/train.py``, ``vpp/evaluate.py``) sit above all.
 LAYERS = ["world", "scene", "sensor", "envs", "transforms", "models", "agents", "evaluation", "viz"]
 ENTRY_POINTS = {"demo.py", "train.py", "evaluate.py"}
 

@@ -1,11 +1,13 @@
 """vpp: learned next-best-view planning for agricultural robots, on TorchRL.
 
-The package is layered (see ``DESIGN.md``): ``world`` <- ``scene`` <- ``sensor`` <- ...;
-a module imports only from the layers below it, and nothing below the entry points
-imports Hydra. ``vpp.make_env`` builds the transformed environment (``vpp.make_arm_env`` the robot-arm
-one; both imported on first use,
-so ``import vpp`` stays light). Importing vpp registers the gymnasium adapter as
-``"vpp/P3D-v0"`` (:mod:`vpp.gym`).
+The package is layered, bottom to top ``world`` <- ``scene`` <- ``sensor`` <- ``envs`` <-
+``transforms`` <- ``models`` <- ``agents`` <- ``evaluation`` <- ``viz``, then the top-level
+modules and the entry points: a module imports only from its own layer and the layers
+below it, and nothing below the entry points imports Hydra (the docs' Architecture page,
+``docs/architecture.md``).
+``vpp.make_env`` builds the transformed environment and ``vpp.make_arm_env`` the
+robot-arm one; both are imported on first use, so ``import vpp`` stays light. Importing
+vpp registers the gymnasium adapter as ``"vpp/P3D-v0"`` (:mod:`vpp.gym`).
 """
 
 from __future__ import annotations

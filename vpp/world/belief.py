@@ -45,7 +45,7 @@ from vpp.world.memory import zeros_huge
 KNOWN_BIT = 0x80
 LABEL_MASK = 0x03
 
-#: OctoMap's sensor model, in log-odds (see REFERENCE.md).
+#: OctoMap's default sensor model in log-odds: hit p 0.7, miss p 0.4, clamped to p 0.12..0.97 (docs/paper.md).
 LOG_ODDS_HIT = 0.85
 LOG_ODDS_MISS = -0.4
 LOG_ODDS_MIN = -2.0

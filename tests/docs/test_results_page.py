@@ -1,0 +1,161 @@
+"""The Results page generator (docs/scripts/results_page.py): its example runs, clear errors
+on run directories without results, and the committed page opens with its header."""
+
+from __future__ import annotations
+
+import doctest
+import importlib.util
+import json
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "docs" / "scripts" / "results_page.py"
+
+
+def _generator():
+    # A docs script, not a package module: loaded from its file, as the docs build runs it.
+    spec = importlib.util.spec_from_file_location("results_page", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+generator = _generator()
+results_page = generator.results_page
+
+
+def test_docstring_example_runs():
+    result = doctest.testmod(generator, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0
+
+
+def test_the_committed_page_opens_with_the_generators_header():
+    # docs/results.md is regenerated only from runs that are not all in the repository, so
+    # its header is kept by hand: it must stay what the generator writes.
+    page = (ROOT / "docs" / "results.md").read_text().split("\n\n")
+    assert page[:2] == ["# Results", generator.HEADER]
+    links = re.findall(r"\]\(([\w-]+\.md)", generator.HEADER)
+    assert links and all((ROOT / "docs" / link).is_file() for link in links)
+
+
+def test_a_directory_without_results_is_named_in_the_error(tmp_path):
+    with pytest.raises(ValueError, match=r"summary\.json does not exist"):
+        results_page(tmp_path, out=tmp_path / "results.md")
+    (tmp_path / "summary.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"summary\.json is not valid JSON"):
+        results_page(tmp_path, out=tmp_path / "results.md")
+
+
+def _comparison(run: Path) -> Path:
+    summary = {
+        "meta": {"episodes": 2, "steps": 5, "seed": 0, "command": "vpp-eval policy=random"},
+        "policies": {
+            "random": {
+                "roi_coverage": 0.2,
+                "roi_coverage_ci": 0.1,
+                "occupied_coverage": 0.3,
+                "occupied_coverage_ci": 0.1,
+                "roi_auc": 0.1,
+                "collisions": 1.0,
+                "path_length_m": 3.0,
+                "decision_ms": 0.1,
+            }
+        },
+    }
+    run.mkdir()
+    (run / "summary.json").write_text(json.dumps(summary))
+    return run
+
+
+def _stopped_training_run(train: Path, config: str) -> Path:
+    """A vpp-train run directory killed at 35,000 frames: a checkpoint, no summary.json."""
+    import torch
+
+    (train / "checkpoints").mkdir(parents=True)
+    (train / ".hydra").mkdir()
+    (train / ".hydra" / "config.yaml").write_text(config)
+    (train / ".hydra" / "overrides.yaml").write_text("- experiment=paper\n- policy=[learned,random]\n")
+    torch.save({"frames": 35000, "agent": {"episodes": 116}, "wall_s": 7000.0}, train / "checkpoints" / "last.pt")
+    return train
+
+
+def test_a_stopped_training_run_is_described_from_its_last_checkpoint(tmp_path):
+    train = _stopped_training_run(tmp_path / "train", "seed: 0\ntrain:\n  total_frames: 450000\n")
+    page = results_page(_comparison(tmp_path / "eval"), training=train, out=tmp_path / "site" / "results.md")
+    text = page.read_text()
+    assert "`vpp-train experiment=paper 'policy=[learned,random]'`" in text  # overrides quoted for a shell
+    assert "35000 (stopped there: the run's budget was 450000" in text
+    assert "- episodes: 116" in text and "- wall time (h): 1.94" in text
+    assert "- frames per second (collection and learning): 5.0" in text  # its frames over its wall time
+
+
+@pytest.mark.parametrize(
+    ("config", "message"),
+    [
+        ("seed: 0\ntrain:\n  log_every: 1000\n", "has no key train.total_frames"),
+        ("seed: 0\n", "has no key train.total_frames"),
+        ("train:\n  total_frames: lots\n", "train.total_frames is 'lots'"),
+        ("train: [unclosed\n", "is not valid YAML"),
+    ],
+)
+def test_a_training_config_without_its_budget_names_the_file_and_key(tmp_path, config, message):
+    train = _stopped_training_run(tmp_path / "train", config)
+    with pytest.raises(ValueError, match=re.escape(str(train / ".hydra" / "config.yaml"))) as error:
+        results_page(_comparison(tmp_path / "eval"), training=train, out=tmp_path / "r.md")
+    assert message in str(error.value)
+
+
+def test_a_finished_training_run_does_not_need_its_budget(tmp_path):
+    train = _stopped_training_run(tmp_path / "train", "seed: 0\n")
+    (train / "summary.json").write_text(json.dumps({"frames": 40, "episodes": 2, "wall_s": 3600.0, "fps": 2.5}))
+    text = results_page(_comparison(tmp_path / "eval"), training=train, out=tmp_path / "r.md").read_text()
+    assert "- frames (environment steps): 40\n" in text and "- wall time (h): 1.0" in text
+
+
+def _arm_run(run: Path, labels: list[str], seed: int = 0, covered: float = 0.1) -> Path:
+    from vpp.evaluation.fruits import FRUIT_KEYS
+
+    figures = {k: covered for k in FRUIT_KEYS} | {f"{k}_ci": 0.01 for k in FRUIT_KEYS}
+    figures |= {"sim_time": 60.0, "collisions": 3.0}
+    summary = {
+        "meta": {"episodes": 2, "steps": 5, "seed": seed, "command": f"vpp-eval env=arm policy={labels[0]}"},
+        "policies": {label: figures for label in labels},
+    }
+    run.mkdir()
+    (run / "summary.json").write_text(json.dumps(summary))
+    return run
+
+
+def test_arm_runs_of_the_same_trials_are_joined_and_others_refused(tmp_path):
+    old = _arm_run(tmp_path / "old", ["rvp", "random"], covered=0.1)
+    new = _arm_run(tmp_path / "new", ["learned (eps 0.15)", "learned (eps 0.15), masked"], covered=0.3)
+    text = results_page(_comparison(tmp_path / "eval"), arm=[old, new], out=tmp_path / "r.md").read_text()
+    arm = text.split("## The robot-arm experiment")[1]
+    assert "| rvp | 0.100" in arm and "| random | 0.100" in arm
+    assert "| learned (eps 0.15) | 0.300" in arm and "| learned (eps 0.15), masked | 0.300" in arm
+    assert "`vpp-eval env=arm policy=rvp`, `vpp-eval env=arm policy=learned (eps 0.15)`" in arm
+    other = _arm_run(tmp_path / "other", ["greedy_gain"], seed=1)
+    with pytest.raises(ValueError, match="ran other episodes"):
+        results_page(tmp_path / "eval", arm=[old, other], out=tmp_path / "r.md")
+
+
+def test_arm_runs_with_the_same_policy_label_are_refused_naming_it_and_both_runs(tmp_path):
+    # Two rows of one label (say, an old and a new checkpoint): neither may replace the other unseen.
+    old = _arm_run(tmp_path / "old", ["learned (eps 0.15)", "rvp"], covered=0.1)
+    new = _arm_run(tmp_path / "new", ["learned (eps 0.15)", "learned (eps 0.15), masked"], covered=0.3)
+    with pytest.raises(ValueError, match=r"'learned \(eps 0\.15\)'") as error:
+        results_page(_comparison(tmp_path / "eval"), arm=[old, new], out=tmp_path / "r.md")
+    assert str(old) in str(error.value) and str(new) in str(error.value)
+    assert not (tmp_path / "r.md").exists()  # refused before the page is written
+
+
+def test_the_command_line_writes_the_page(tmp_path, capsys):
+    out = tmp_path / "site" / "results.md"
+    generator.main([str(_comparison(tmp_path / "eval")), "--out", str(out)])
+    assert capsys.readouterr().out.strip() == str(out)
+    assert out.read_text().startswith("# Results\n\n" + generator.HEADER)
