@@ -37,7 +37,7 @@ import torch
 from omegaconf import OmegaConf
 
 from vpp.evaluate import learned_policy
-from vpp.train import env_from_config
+from vpp.make import env_from_config
 
 
 def _revisits(pose: torch.Tensor) -> torch.Tensor:

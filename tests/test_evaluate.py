@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from pathlib import Path
 
 import pytest
 import torch
 from hydra import compose, initialize_config_module
+from omegaconf import OmegaConf
 
 import vpp
 from vpp.agents.baselines import make_policy
@@ -15,6 +18,8 @@ from vpp.evaluation.runner import run_episodes
 
 TINY = {"world_size": [1.6, 1.6, 1.0], "resolution": 0.04, "num_plants": 2, "min_spacing": 0.1, "wall_margin": 0.05}
 TINY["plant_variants"] = 2
+#: The docs' Results page generator (a docs script, not a package module).
+RESULTS_PAGE_SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "scripts" / "results_page.py"
 
 
 def test_same_seed_gives_identical_episodes_to_different_policies():
@@ -48,68 +53,141 @@ def test_smoke_evaluation_writes_csv_json_table_and_plots(tmp_path):
         assert (tmp_path / png).stat().st_size > 5_000, png
 
 
-def test_learned_policy_from_a_training_checkpoint(tmp_path):
+# ---------------------------------------------------------------- a learned policy, from one training run
+# The training run and the evaluations more than one test reads are made once per module.
+
+
+@pytest.fixture(scope="module")
+def training_run(tmp_path_factory) -> Path:
+    """A 40-frame unmasked vpp-train run directory, its config saved where Hydra saves it."""
     from vpp.train import run as train
 
     with initialize_config_module("vpp.conf", version_base="1.3"):
         unmasked = ["experiment=smoke", "train.total_frames=40", "eval.steps=3", "agent.action_mask=false"]
         train_cfg = compose("train", overrides=unmasked)
-    run_dir = tmp_path / "train"
-    (run_dir / ".hydra").mkdir(parents=True)
-    (run_dir / ".hydra" / "config.yaml").write_text(__import__("omegaconf").OmegaConf.to_yaml(train_cfg))
+    run_dir = tmp_path_factory.mktemp("train")
+    (run_dir / ".hydra").mkdir()
+    (run_dir / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(train_cfg))
     train(train_cfg, run_dir)
-    ckpt = run_dir / "checkpoints" / "last.pt"
-    summary = run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=[0,0.15]"), tmp_path / "eval")
+    return run_dir
+
+
+@pytest.fixture(scope="module")
+def checkpoint(training_run) -> Path:
+    return training_run / "checkpoints" / "last.pt"
+
+
+@pytest.fixture(scope="module")
+def learned_eval(tmp_path_factory, checkpoint) -> tuple[Path, dict]:
+    """vpp-eval of the checkpoint, greedy and epsilon-greedy: its run directory and summary."""
+    out = tmp_path_factory.mktemp("eval")
+    return out, run(_cfg("policy=learned", f"checkpoint={checkpoint}", "epsilon=[0,0.15]"), out)
+
+
+@pytest.fixture(scope="module")
+def masked_eval(tmp_path_factory, checkpoint) -> tuple[Path, dict]:
+    """vpp-eval of the checkpoint unmasked and masked, each greedy and epsilon-greedy."""
+    out = tmp_path_factory.mktemp("masked")
+    both = ("policy=learned", f"checkpoint={checkpoint}", "action_mask=[false,true]", "epsilon=[0,0.15]", "steps=12")
+    return out, run(_cfg(*both), out)
+
+
+@pytest.fixture(scope="module")
+def study_eval(tmp_path_factory, checkpoint) -> tuple[Path, dict]:
+    """The generalisation study: the learned and the random policy on scenes of 1 and 2 plants."""
+    out = tmp_path_factory.mktemp("study")
+    return out, run(_cfg("policy=[learned,random]", f"checkpoint={checkpoint}", "plants=[1,2]"), out)
+
+
+def _results_page():
+    """``results_page`` of the docs' generator, loaded from its file as the docs build runs it."""
+    spec = importlib.util.spec_from_file_location("_results_page_script", RESULTS_PAGE_SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.results_page
+
+
+def test_a_training_checkpoint_is_evaluated_greedy_and_epsilon_greedy(learned_eval):
+    _, summary = learned_eval
     assert list(summary["policies"]) == ["learned", "learned (eps 0.15)"]
+
+
+def test_masked_evaluation_adds_masked_rows_and_its_policy_is_never_refused_a_move(masked_eval):
     # masked: only actions that change the pose, so the env refuses nothing
-    both = ("policy=learned", f"checkpoint={ckpt}", "action_mask=[false,true]", "epsilon=[0,0.15]", "steps=12")
-    masked = run(_cfg(*both), tmp_path / "masked")
+    _, masked = masked_eval
     expected = ["learned", "learned, masked", "learned (eps 0.15)", "learned (eps 0.15), masked"]
     assert list(masked["policies"]) == expected
     assert masked["policies"]["learned, masked"]["collisions"] == 0
+
+
+def test_epsilon_greedy_figures_do_not_depend_on_the_policies_evaluated_before(masked_eval, checkpoint, tmp_path):
     # the epsilon-greedy noise is the seed's too: the same figures whatever ran before
-    alone = run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=0.15", "steps=12"), tmp_path / "alone")
+    _, masked = masked_eval
+    alone = run(_cfg("policy=learned", f"checkpoint={checkpoint}", "epsilon=0.15", "steps=12"), tmp_path)
     key = "learned (eps 0.15)"
     timing = ("decision_ms", "decision_ms_ci")
     same = [k for k in masked["policies"][key] if k not in timing]
     assert same and all(alone["policies"][key][k] == masked["policies"][key][k] for k in same)
-    # the same P3D checkpoint drives the robot arm: the same network inputs, the same actions
-    arm = ["env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "episodes=1", "steps=3"]
-    on_arm = run(_cfg("policy=learned", f"checkpoint={ckpt}", *arm), tmp_path / "arm")
+
+
+ARM = ("env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "episodes=1", "steps=3")
+
+
+def test_the_p3d_checkpoint_drives_the_robot_arm(checkpoint, tmp_path):
+    # the same network inputs, the same actions: the arm run reports its fruit metrics
+    on_arm = run(_cfg("policy=learned", f"checkpoint={checkpoint}", *ARM), tmp_path)
     assert list(on_arm["policies"]) == ["learned"] and "fruit_covered_volume" in on_arm["policies"]["learned"]
+
+
+def test_masked_evaluation_on_the_arm_needs_the_arms_mask_and_then_refuses_nothing(checkpoint, tmp_path):
     with pytest.raises(ValueError, match="has no 'action_mask'"):
-        run(_cfg("policy=learned", f"checkpoint={ckpt}", "action_mask=true", *arm), tmp_path / "arm_masked")
-    masked_arm = (*arm, "env.arm.action_mask=true", "action_mask=true")
-    on_arm = run(_cfg("policy=learned", f"checkpoint={ckpt}", *masked_arm), tmp_path / "arm_masked")
+        run(_cfg("policy=learned", f"checkpoint={checkpoint}", "action_mask=true", *ARM), tmp_path / "unoffered")
+    masked_arm = (*ARM, "env.arm.action_mask=true", "action_mask=true")
+    on_arm = run(_cfg("policy=learned", f"checkpoint={checkpoint}", *masked_arm), tmp_path / "masked")
     assert on_arm["policies"]["learned, masked"]["collisions"] == 0  # the exact mask: nothing refused
-    # the generalisation study: the same policy on scenes of 1 and 2 plants, one table
-    study = run(_cfg("policy=[learned,random]", f"checkpoint={ckpt}", "plants=[1,2]"), tmp_path / "study")
+
+
+def test_the_generalisation_study_tabulates_each_policy_per_plant_count(study_eval):
+    # the same policy on scenes of 1 and 2 plants, one table
+    out, study = study_eval
     assert set(study["generalisation"]) == {"learned", "random"}
     assert set(study["generalisation"]["learned"]) == {"1", "2"}
     for n in (1, 2):
-        per_count = json.loads((tmp_path / "study" / f"plants_{n}" / "summary.json").read_text())
+        per_count = json.loads((out / f"plants_{n}" / "summary.json").read_text())
         assert per_count["meta"]["plants"] == n
         figures = study["generalisation"]["random"][str(n)]
         assert figures["roi_coverage"] == per_count["policies"]["random"]["roi_coverage"]
-    table = (tmp_path / "study" / "generalisation.md").read_text()
-    with pytest.raises(ValueError, match="plants"):
-        run(_cfg("policy=random", "plants=[0]"), tmp_path / "bad")
-    with pytest.raises(ValueError, match="action_mask"):
-        run(_cfg("policy=learned", f"checkpoint={ckpt}", "action_mask=sometimes"), tmp_path / "bad")
-    with pytest.raises(ValueError, match="epsilon"):
-        run(_cfg("policy=learned", f"checkpoint={ckpt}", "epsilon=[0,1.5]"), tmp_path / "bad")
-    # the docs' Results page from these runs: the numbers and the commands that made them
-    from vpp.evaluation.report import results_page
+    table = (out / "generalisation.md").read_text()
+    assert "| policy | 1 plant | 2 plants |" in table and "| learned |" in table
 
-    page = results_page(tmp_path / "eval", study=tmp_path / "study", training=run_dir, out=tmp_path / "site" / "r.md")
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (("policy=random", "plants=[0]"), "plants"),
+        (("policy=learned", "checkpoint={checkpoint}", "action_mask=sometimes"), "action_mask"),
+        (("policy=learned", "checkpoint={checkpoint}", "epsilon=[0,1.5]"), "epsilon"),
+    ],
+    ids=["plants", "action_mask", "epsilon"],
+)
+def test_a_bad_evaluation_value_is_refused_naming_the_key(checkpoint, tmp_path, overrides, message):
+    with pytest.raises(ValueError, match=message):
+        run(_cfg(*(o.format(checkpoint=checkpoint) for o in overrides)), tmp_path)
+
+
+def test_the_docs_results_page_reports_these_runs_and_the_commands_that_made_them(
+    learned_eval, masked_eval, study_eval, training_run, tmp_path
+):
+    results_page = _results_page()
+    (eval_dir, summary), (masked_dir, _), (study_dir, _) = learned_eval, masked_eval, study_eval
+    page = results_page(eval_dir, study=study_dir, training=training_run, out=tmp_path / "site" / "r.md")
     text = page.read_text()
     learned = summary["policies"]["learned (eps 0.15)"]
     assert f"| learned (eps 0.15) | {learned['roi_coverage']:.3f} ± {learned['roi_coverage_ci']:.3f}" in text
     assert "0.73 / 0.85" in text and "| paper (learned, eps 0.15) | 0.745 |" not in text  # counts 1, 2: no paper
     assert "`vpp-eval`" in text and "frames (environment steps): 40" in text
     assert (tmp_path / "site" / "images" / "results" / "coverage.png").stat().st_size > 5_000
-    assert "| policy | 1 plant | 2 plants |" in table and "| learned |" in table
-    masked_page = results_page(tmp_path / "masked", out=tmp_path / "site" / "masked.md").read_text()
+    masked_page = results_page(masked_dir, out=tmp_path / "site" / "masked.md").read_text()
     assert "| learned (eps 0.15), masked |" in masked_page and "*masked*: the same network" in masked_page
 
 
@@ -126,8 +204,6 @@ def test_vpp_eval_runs_in_the_robot_arm_env(tmp_path):
         assert (tmp_path / png).stat().st_size > 5_000
     with pytest.raises(ValueError, match="needs a P3D env"):
         run(_cfg("policy=perimeter", *arm), tmp_path / "perimeter")
-    from vpp.evaluation.report import results_page
-
-    page = results_page(tmp_path, out=tmp_path / "site" / "results.md", arm=tmp_path).read_text()
+    page = _results_page()(tmp_path, out=tmp_path / "site" / "results.md", arm=tmp_path).read_text()
     assert "## The robot-arm experiment" in page and "| rvp |" in page
     assert (tmp_path / "site" / "images" / "results" / "fruits.png").is_file()

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from importlib import resources
 from pathlib import Path
 
 import pytest
@@ -106,9 +107,13 @@ def test_bad_config_fails_at_start_naming_the_key(tmp_path, override, message):
 def test_unknown_group_option_is_refused_by_hydra():
     from hydra.errors import ConfigCompositionException
 
-    with pytest.raises(ConfigCompositionException, match="network"):
+    with pytest.raises(ConfigCompositionException, match="network/transformer") as refused:
         _cfg("network=transformer")
-    assert Path(__file__).exists()
+    # the refusal lists the group's real options, so the user sees what to pick instead
+    group = resources.files("vpp.conf") / "network"
+    options = sorted(f.name.removesuffix(".yaml") for f in group.iterdir() if f.name.endswith(".yaml"))
+    listed = str(refused.value).split("Available options in 'network':")[1].split("Config search path")[0]
+    assert options and sorted(listed.split()) == options
 
 
 def test_n_step_training_runs(tmp_path):
@@ -132,7 +137,7 @@ def test_masked_training_acts_only_among_actions_that_change_the_pose(tmp_path):
     assert stored["next.action_mask"].shape == stored["action_mask"].shape  # for the target's argmax
     # evaluated with vpp-eval's default (action_mask: null), the checkpoint acts as it trained
     from vpp.evaluate import learned_policy
-    from vpp.train import env_from_config
+    from vpp.make import env_from_config
 
     cfg = _cfg("agent.action_mask=true")
     (tmp_path / ".hydra").mkdir()

@@ -36,10 +36,13 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDict
 from tqdm.auto import tqdm
 
-from vpp.agents import ACTION_MASK_KEY, DQNAgent, DQNConfig, with_epsilon
+from vpp.agents import ACTION_MASK_KEY
 from vpp.agents.baselines import BASELINES, make_policy
+from vpp.agents.checkpoint import load_actor
+from vpp.agents.dqn import epsilon_greedy
+from vpp.envs.keys import KEYS
 from vpp.evaluation.runner import run_episodes, write_results
-from vpp.train import env_from_config, qnet_from_config
+from vpp.make import env_from_config, qnet_from_config
 from vpp.transforms import ObservationMap
 from vpp.viz import plot_coverage_curves, plot_fruit_curves, plot_observation_map, plot_trajectory
 
@@ -95,10 +98,8 @@ def learned_policy(
     trained = _run_config(checkpoint)
     masked = resolve_action_mask(checkpoint, env, action_mask)
     qnet = qnet_from_config(trained.network, env)
-    agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, DQNConfig(action_mask=masked), device=device)
-    state = torch.load(checkpoint, map_location=device, weights_only=False)
-    agent.loss.load_state_dict(state["agent"]["loss"])
-    return agent.actor if epsilon <= 0 else with_epsilon(agent, epsilon)
+    actor = load_actor(checkpoint, qnet, list(qnet.in_keys), int(env.action_spec.space.n), masked, device)
+    return actor if epsilon <= 0 else epsilon_greedy(actor, epsilon, masked)
 
 
 def _as_list(value) -> list:
@@ -193,7 +194,7 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
         "command": command,
     }
     summary = write_results(out_dir, results, meta)
-    curves = {name: {k: r[k] for k in ("roi_observable", "occupied_observable")} for name, r in results.items()}
+    curves = {name: {k: r[k] for k in (KEYS.roi_observable, KEYS.occupied_observable)} for name, r in results.items()}
     plot_coverage_curves(curves, out_dir / "coverage.png", title=f"{cfg.episodes} episodes of {cfg.steps} steps")
     if _is_arm(cfg):  # the paper's Fig. 7b-d: fruit metrics against simulated time
         fruit_curves = {
@@ -205,7 +206,7 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
         plot_fruit_curves(fruit_curves, out_dir / "fruits.png", title=title, time_limit=budget)
     first = next(iter(results))
     base = first_env.base_env
-    scene = base.episode_scene(0).scene if hasattr(base, "episode_scene") else base.scene  # the arm env: one scene
+    scene = base.scene_of(0)
     plot_trajectory(scene, results[first]["pose"][0], out_dir / "trajectory.png", title=first)
     # The first policy's last observation map of episode 0, from the env's own transform.
     transform = next(t for t in first_env.transform if isinstance(t, ObservationMap))

@@ -38,12 +38,13 @@ from gymnasium import spaces
 from tensordict import TensorDict
 from torchrl.envs.utils import step_mdp
 
+from vpp.envs.keys import KEYS
 from vpp.transforms.observation_map import shares_from_counts
 
 __all__ = ["ENV_ID", "P3DGymEnv"]
 
 ENV_ID = "vpp/P3D-v0"
-_INFO_KEYS = ("new_roi", "new_occupied", "new_free", "collision")
+_INFO_KEYS = (*KEYS.new_counts, KEYS.collision)
 
 
 class P3DGymEnv(gymnasium.Env):

@@ -1,9 +1,14 @@
-"""Factories: the whole transformed environment from plain arguments.
+"""Factories: the whole transformed environment, and the Q-network, from plain arguments.
 
 :func:`make_env` is what the Hydra entry points, the tests and a notebook all call. Its
 keyword arguments are the keys of ``conf/env/p3d.yaml`` plus the ``scene``, ``sensor`` and
 ``reward`` groups, each given as the group's dict (an ``_target_`` entry is accepted and
 ignored), as the object it describes, or left out for the defaults.
+
+:func:`env_from_config` and :func:`qnet_from_config` build the env and the network of a
+whole run config (``conf/train.yaml`` composed, as a dict or Hydra's ``DictConfig``): the
+entry points ``vpp-train`` and ``vpp-eval`` and the benchmarks share them, and nothing
+here imports Hydra.
 
 >>> env = make_env(num_envs=2, scene={"world_size": [1.5, 1.5, 1.0], "resolution": 0.05, "num_plants": 1})
 >>> td = env.reset()
@@ -15,7 +20,7 @@ False
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import torch
@@ -31,6 +36,7 @@ from torchrl.envs import (
 
 from vpp.envs.actions import ActionSet
 from vpp.envs.p3d import P3DEnv
+from vpp.models import build_qnet
 from vpp.scene.layout import SceneConfig
 from vpp.sensor.camera import PinholeCamera
 from vpp.sensor.depth_camera import DepthCamera
@@ -42,7 +48,18 @@ from vpp.transforms.visit_map import VisitMap
 if TYPE_CHECKING:
     from vpp.envs.arm import ArmConfig
 
-__all__ = ["PAPER_REWARD", "make_arm_env", "make_env"]
+__all__ = [
+    "INPUT_KEYS",
+    "PAPER_REWARD",
+    "env_for_worker",
+    "env_from_config",
+    "make_arm_env",
+    "make_env",
+    "qnet_from_config",
+]
+
+#: The observations the Q-network reads (what :func:`qnet_from_config` shapes it for).
+INPUT_KEYS = ("observation_map", "pose_history")
 
 #: The paper's reward weights: R = 200 N_roi + 1 N_occ + 100 N_visit.
 PAPER_REWARD: dict[str, Any] = {"terms": {"roi": 200.0, "occupied": 1.0, "visit": 100.0}, "scale": 1.0}
@@ -224,3 +241,55 @@ def make_arm_env(
             raise ValueError(f"make_arm_env: bad arm config {fields}: {error}") from error
     base = ArmEnv(num_envs=num_envs, config=arm, seed=seed)
     return _transformed(base, reward, max_steps, pose_history, observation_map, visit_map)
+
+
+def _plain_data(value: Any) -> Any:
+    """A config (Hydra's ``DictConfig``/``ListConfig`` or plain) as dicts, lists and scalars.
+
+    Reading a ``DictConfig`` through its mapping interface resolves interpolations, so
+    no OmegaConf import is needed here.
+    """
+    if isinstance(value, Mapping):
+        return {str(k): _plain_data(v) for k, v in value.items()}
+    if isinstance(value, Sequence) and not isinstance(value, str | bytes):
+        return [_plain_data(v) for v in value]
+    return value
+
+
+def env_from_config(cfg: Mapping[str, Any], **overrides: Any) -> TransformedEnv:
+    """The env of a run's config (its ``env``, ``scene``, ``sensor``, ``reward`` and
+    ``device`` entries); ``overrides`` replace keys of ``env`` (``num_envs``, ``seed``, ...).
+
+    ``env.type: arm`` (``conf/env/arm.yaml``) builds the robot-arm env instead; it has its
+    own scene and sensor (under ``env.arm``), so those groups and ``scene_pool`` are unused.
+
+    >>> cfg = {"env": {"num_envs": 1}, "scene": {"world_size": [1.5, 1.5, 1.0], "resolution": 0.05, "num_plants": 1}}
+    >>> env_from_config(cfg, seed=3).batch_size
+    torch.Size([1])
+    """
+    kwargs = {**_plain_data(cfg.get("env", {})), **overrides}
+    if kwargs.pop("type", "p3d") == "arm":
+        kwargs.pop("scene_pool", None)
+        return make_arm_env(reward=_plain_data(cfg.get("reward")), **kwargs)
+    return make_env(
+        scene=_plain_data(cfg.get("scene")),
+        sensor=_plain_data(cfg.get("sensor")),
+        reward=_plain_data(cfg.get("reward")),
+        device=cfg.get("device", "cpu"),
+        **kwargs,
+    )
+
+
+def env_for_worker(cfg: Mapping[str, Any], seed: int) -> TransformedEnv:
+    """:func:`env_from_config` as a collector's worker process calls it: bind ``cfg`` with
+    ``functools.partial`` (picklable) and the worker passes ``seed=``."""
+    return env_from_config(cfg, seed=seed)
+
+
+def qnet_from_config(network: Mapping[str, Any], env: EnvBase) -> torch.nn.Module:
+    """The Q-network of a ``network`` config group (``modules``, ``head``), shaped for
+    ``env``'s inputs (:data:`INPUT_KEYS`) and actions."""
+    network = _plain_data(network)
+    shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in INPUT_KEYS}
+    head = {"head": network["head"]} if network.get("head") is not None else {}
+    return build_qnet(network["modules"], shapes, int(env.action_spec.space.n), **head)

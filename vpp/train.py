@@ -29,13 +29,11 @@ from torchrl.record.loggers import get_logger
 from vpp.agents import DQNAgent, DQNConfig, with_epsilon
 from vpp.agents.baselines import make_policy
 from vpp.agents.trainer import TrainConfig, train
-from vpp.envs import COVERAGE_KEYS
+from vpp.envs import COVERAGE_KEYS, KEYS
 from vpp.evaluation.runner import run_episodes
-from vpp.make import make_arm_env, make_env
-from vpp.models import build_qnet
+from vpp.make import env_for_worker, env_from_config, qnet_from_config
 from vpp.viz import plot_coverage_curves
 
-INPUT_KEYS = ("observation_map", "pose_history")
 EVAL_EPSILON = 0.15
 
 
@@ -59,30 +57,6 @@ def validate(cfg: DictConfig) -> None:
         raise ValueError(f"env.num_envs must be >= 1, got {cfg.env.num_envs}")
     if int(cfg.eval.episodes) < 1 or int(cfg.eval.steps) < 1:
         raise ValueError(f"eval.episodes and eval.steps must be >= 1, got {cfg.eval.episodes}, {cfg.eval.steps}")
-
-
-def env_from_config(cfg: DictConfig, **overrides):
-    """The env of a run's config (``env``, ``scene``, ``sensor``, ``reward``, ``device``).
-
-    ``env.type: arm`` (``conf/env/arm.yaml``) builds the robot-arm env instead; it has its
-    own scene and sensor (under ``env.arm``), so those groups and ``scene_pool`` are unused.
-    """
-    kwargs = {**OmegaConf.to_container(cfg.env, resolve=True), **overrides}
-    if kwargs.pop("type", "p3d") == "arm":
-        kwargs.pop("scene_pool", None)
-        return make_arm_env(reward=cfg.reward, **kwargs)
-    return make_env(scene=cfg.scene, sensor=cfg.sensor, reward=cfg.reward, device=cfg.device, **kwargs)
-
-
-def _env_for_worker(cfg: DictConfig, seed: int):
-    """``env_from_config`` as a worker process calls it (a picklable partial of this)."""
-    return env_from_config(cfg, seed=seed)
-
-
-def qnet_from_config(network: DictConfig, env):
-    """The Q-network of a ``network`` config group, shaped for ``env``'s inputs and actions."""
-    shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in INPUT_KEYS}
-    return build_qnet(network.modules, shapes, int(env.action_spec.space.n), head=network.head)
 
 
 def _logger(cfg: DictConfig, out_dir: Path):
@@ -110,7 +84,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
         out_dir,
         logger=logger,
         resume=bool(cfg.resume),
-        env_factory=functools.partial(_env_for_worker, cfg),
+        env_factory=functools.partial(env_for_worker, OmegaConf.to_container(cfg, resolve=True)),
         seed=int(cfg.seed),
     )
     env.close()
@@ -137,7 +111,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     print(f"after {summary['frames']} training frames, {episodes} evaluation episodes of {steps} steps:")
     print(f"{'policy':<20} {'ROI (observable)':>17} {'occupied (observable)':>22}")
     for name, values in final.items():
-        print(f"{name:<20} {values['roi_observable']:>17.3f} {values['occupied_observable']:>22.3f}")
+        print(f"{name:<20} {values[KEYS.roi_observable]:>17.3f} {values[KEYS.occupied_observable]:>22.3f}")
     print(f"results in {out_dir}")
     return summary
 
@@ -146,7 +120,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
 def main(cfg: DictConfig) -> float:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     summary = run(cfg, out_dir)
-    return summary["evaluation"]["final_coverage"]["learned (greedy)"]["roi_observable"]
+    return summary["evaluation"]["final_coverage"]["learned (greedy)"][KEYS.roi_observable]
 
 
 if __name__ == "__main__":

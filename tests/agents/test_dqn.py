@@ -148,6 +148,21 @@ def test_n_step_targets_stop_at_a_termination_and_bootstrap_through_a_truncation
     # from step 3: 1 + 0.5 + 0.25 + 0.5^3 * 8 (truncated at 5: bootstrap); from step 4: 1 + 0.5 + 0.25 * 8
     assert targets == pytest.approx([1.75, 1.5, 1.0, 2.75, 3.5])
     assert stored["steps_to_next_obs"].reshape(-1).tolist() == [3, 2, 1, 3, 2]
+    # what the loss never reads is not stored: the replaced reward, gamma, nonterminal
+    stored_keys = set(agent.buffer[:].keys(include_nested=True, leaves_only=True))
+    for unused in (("next", "original_reward"), "gamma", "nonterminal"):
+        assert unused not in stored_keys
+    assert ("next", "reward") in stored_keys and "steps_to_next_obs" in stored_keys
+
+
+def test_a_hard_target_update_resumes_on_the_same_update_count():
+    source = _agent(target_update="hard", hard_every=3)
+    source.buffer.extend(torch.stack([_transition(0, 1, 1.0, 1), _transition(1, 0, 0.0, 2)]))
+    for _ in range(2):
+        source.update()
+    resumed = _agent(target_update="hard", hard_every=3)
+    resumed.load_state_dict(source.state_dict())
+    assert resumed.target_updater.counter == source.target_updater.counter == 2
 
 
 def test_checkpoint_round_trip_with_buffer_and_a_truncated_file(tmp_path):
@@ -236,3 +251,17 @@ def test_a_bf16_update_keeps_float32_td_errors_close_to_the_fp32_ones():
     torch.testing.assert_close(errors["bf16"], errors["fp32"], rtol=0.05, atol=0.01)
     with pytest.raises(ValueError, match="precision"):
         DQNConfig(precision="fp16")
+
+
+def test_load_actor_builds_only_the_greedy_actor_and_names_a_mismatched_network(tmp_path):
+    from vpp.agents.checkpoint import load_actor, save_checkpoint
+
+    agent = _agent()
+    with torch.no_grad():
+        agent.actor.module[0].module.table.copy_(torch.tensor([[0.0, 1.0], [2.0, 0.0], [0.0, 3.0]]))
+    path = save_checkpoint(tmp_path / "last.pt", agent, frames=0)
+    actor = load_actor(path, TableQ(), ["state"], num_actions=2)
+    states = TensorDict({"state": torch.eye(3)}, batch_size=[3])
+    assert actor(states)["action"].tolist() == [1, 0, 1]
+    with pytest.raises(ValueError, match=r"(?s)last\.pt does not fit this network.*module.0.module.table"):
+        load_actor(path, TableQ(states=4), ["state"], num_actions=2)

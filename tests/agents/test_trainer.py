@@ -52,6 +52,34 @@ def test_a_fractional_update_rate_carries_over_batches(tmp_path):
     assert set(summary["timing"]) == {"collect_s", "store_s", "learn_s", "other_s"}
 
 
+def test_a_resumed_run_plays_new_episodes_in_the_same_scene_pool(tmp_path):
+    # seed 0 with a pool of 2: the run's scenes are seeds 0 and 1, before and after a resume
+    factory = _factory(max_steps=4)
+    fields = {"checkpoint_every": 1000, "log_every": 1000, "progress": False}
+    seen, starts = set(), []
+    for total in (24, 48):
+        env = factory(seed=0)
+        agent = _agent(env)
+
+        def record(_frames, base=env.base_env):
+            seen.update(base.episode_scene(b).seed for b in range(2))
+            starts.append(base.pose[:, :3].clone())
+
+        train(
+            env,
+            agent,
+            ["observation_map", "pose_history"],
+            TrainConfig(total_frames=total, **fields),
+            tmp_path,
+            resume=True,
+            on_batch=record,
+        )
+        env.close()
+    assert seen == {0, 1}
+    # the resumed part did not replay the first part's episodes from their start
+    assert not torch.equal(starts[0], starts[12])
+
+
 def test_keep_every_keeps_a_checkpoint_at_each_multiple(tmp_path):
     _run(tmp_path, keep_every=16)
     kept = sorted(p.name for p in (tmp_path / "checkpoints").glob("frames_*.pt"))

@@ -187,6 +187,25 @@ def test_the_time_budget_truncates():
     env.close()
 
 
+def test_the_workspace_and_pitch_limit_are_config_fields_and_the_env_is_a_planning_env():
+    from vpp.envs import ViewPlanningEnv
+
+    near = ArmEnv(num_envs=1, config=ArmConfig(resolution=0.04, image=(16, 12), reach=0.5, pitch_limit_deg=45.0))
+    assert isinstance(near, ViewPlanningEnv)
+    assert near.actions.pitch_limit == pytest.approx(math.radians(45.0))
+    shoulder = near.shoulder
+    assert float(shoulder[2]) == pytest.approx(near.config.pole_height + near.config.shoulder_height)
+    outward = torch.tensor([[1.0, 0.0, 0.0]], dtype=torch.float64)
+    assert bool(near.move_allowed(shoulder + 0.45 * outward)[0])
+    assert not bool(near.move_allowed(shoulder + 0.55 * outward)[0])  # beyond the 0.5 m reach
+    near.reset()
+    with pytest.raises(ValueError, match="'roi' or 'occupied'"):
+        near.found_cells("leaves")  # no longer read as "occupied"
+    near.close()
+    with pytest.raises(ValueError, match="pitch_limit_deg"):
+        ArmConfig(pitch_limit_deg=95.0)
+
+
 def test_the_sampling_planner_acts_in_the_arm_env():
     from vpp.agents import RoiSamplingPlanner
 
@@ -219,7 +238,7 @@ def test_the_runner_holds_the_clock_and_fruit_metrics_after_the_time_budget():
 
 
 def test_a_loaded_plant_stands_among_the_procedural_ones(vg07_6):
-    from vpp.scene.templates import load_vg07_6
+    from vpp.scene.loaders import load_vg07_6
 
     plant = load_vg07_6(vg07_6, resolution=0.02)
     config = ArmConfig(resolution=0.02, image=(16, 12), plants=(plant, "default"), fruit_plants=2)

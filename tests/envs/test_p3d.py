@@ -173,14 +173,12 @@ def test_the_same_seed_gives_the_same_rollout():
     assert not torch.equal(a["next", "pose"], c["next", "pose"])
 
 
-def test_coverage_grows_and_new_counts_add_up_in_ideal_mode():
+def test_coverage_grows_in_ideal_mode():
     env = P3DEnv(num_envs=1, scene=TINY, seed=3)
     td = env.rollout(8)
     coverage = td["next", "coverage", "roi"].flatten()
     assert (coverage[1:] >= coverage[:-1]).all()
-    found = td["next", "new_roi"].sum() + 0  # since the first frame
-    total = env.episode_scene(0).roi.numel()
-    assert found <= total
+    # that the new counts add up to the found cells: tests/envs/test_base.py
 
 
 def test_fixed_scene_and_scene_pool():

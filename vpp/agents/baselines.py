@@ -29,9 +29,7 @@ __all__ = ["BASELINES", "GreedyGainPolicy", "PerimeterPolicy", "RandomPolicy", "
 
 
 class RandomPolicy(EnvPolicy):
-    """Uniform over the actions (in any env with an action set: the P3D and the arm env)."""
-
-    any_env = True
+    """Uniform over the actions (in the P3D and the arm env)."""
 
     def act(self, tensordict: TensorDictBase) -> torch.Tensor:
         return torch.randint(self.num_actions, (self.env.batch_size[0],), generator=self.generator)
@@ -44,7 +42,10 @@ class PerimeterPolicy(EnvPolicy):
     the right along the walls; at a corner turn left by 90 degrees (the next wall is then
     behind). After each shift it makes two random turns, turns back, and steps back
     towards the wall (turns come in steps, so the walk would otherwise drift inward).
+    Only in the P3D env: the arm cannot walk its workspace box's walls.
     """
+
+    free_flying = True
 
     def __init__(self, env: EnvBase, seed: int = 0) -> None:
         super().__init__(env, seed)
@@ -70,7 +71,7 @@ class PerimeterPolicy(EnvPolicy):
     def _inward_yaw(self, b: int) -> float:
         """Yaw that faces away from the nearest wall (multiples of 90 degrees)."""
         x, y = float(self.env.pose[b, 0]), float(self.env.pose[b, 1])
-        lo, hi = self.env._lower.cpu(), self.env._upper.cpu()
+        lo, hi = (bound.cpu() for bound in self.env.workspace)
         gaps = {0.0: x - float(lo[0]), math.pi: float(hi[0]) - x, math.pi / 2: y - float(lo[1])}
         gaps[-math.pi / 2] = float(hi[1]) - y
         return min(gaps, key=gaps.get)

@@ -3,6 +3,9 @@
 The state goes to a temporary file in the same folder, is flushed to disk, and then
 replaces the checkpoint with ``os.replace`` (atomic on POSIX and Windows), so the last
 complete checkpoint survives a kill at any moment.
+
+:func:`load_actor` reads only the online Q-network back, as the greedy actor an
+evaluation needs (no optimiser, no replay buffer).
 """
 
 from __future__ import annotations
@@ -14,8 +17,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torchrl.modules import QValueActor
 
-__all__ = ["checkpoint_info", "load_checkpoint", "save_checkpoint"]
+from vpp.agents.dqn import make_actor
+
+__all__ = ["actor_state", "checkpoint_info", "load_actor", "load_checkpoint", "save_checkpoint"]
+
+#: Where ``DQNLoss`` keeps the online network's weights in its state dict.
+_ONLINE_PREFIX = "value_network_params."
 
 
 def _umask() -> int:
@@ -33,7 +42,7 @@ def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = Fa
         "agent": agent.state_dict(),
         "frames": int(frames),
         "wall_s": float(wall_s),
-        "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()},
+        "rng": _rng_states(),
     }
     if save_buffer:
         state["buffer"] = agent.buffer.state_dict()
@@ -49,6 +58,25 @@ def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = Fa
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _rng_states() -> dict:
+    """Every random stream a resumed run continues: torch (CPU and each CUDA device), numpy, Python."""
+    states = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        states["cuda"] = torch.cuda.get_rng_state_all()
+    return states
+
+
+def _restore_rng(rng: dict) -> None:
+    if "torch" in rng:
+        torch.set_rng_state(rng["torch"].cpu())
+        np.random.set_state(rng["numpy"])
+        random.setstate(rng["python"])
+    cuda = rng.get("cuda")
+    # A run saved on as many GPUs resumes their streams; on another machine they start fresh.
+    if cuda is not None and torch.cuda.is_available() and len(cuda) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all([s.cpu() for s in cuda])
 
 
 def _read(path: Path, device: torch.device | str = "cpu") -> dict:
@@ -78,9 +106,47 @@ def load_checkpoint(path: str | Path, agent) -> int:
     agent.load_state_dict(state["agent"])
     if "buffer" in state:
         agent.buffer.load_state_dict(state["buffer"])
-    rng = state.get("rng", {})
-    if "torch" in rng:
-        torch.set_rng_state(rng["torch"].cpu())
-        np.random.set_state(rng["numpy"])
-        random.setstate(rng["python"])
+    _restore_rng(state.get("rng", {}))
     return int(state["frames"])
+
+
+def actor_state(path: str | Path) -> dict[str, torch.Tensor]:
+    """The online Q-network's weights in a checkpoint, keyed as the actor of
+    :func:`~vpp.agents.dqn.make_actor` names them."""
+    path = Path(path)
+    loss = _read(path)["agent"]["loss"]
+    state = {k.removeprefix(_ONLINE_PREFIX): v for k, v in loss.items() if k.startswith(_ONLINE_PREFIX)}
+    if not state:
+        raise ValueError(f"{path}: no online Q-network weights ({_ONLINE_PREFIX}*) in the agent's loss state")
+    return state
+
+
+def load_actor(
+    path: str | Path,
+    qnet: torch.nn.Module,
+    in_keys: list[str],
+    num_actions: int,
+    action_mask: bool = False,
+    device: torch.device | str = "cpu",
+) -> QValueActor:
+    """The greedy actor of a checkpoint: ``qnet`` (built as the run built it) with the
+    checkpoint's online weights.
+
+    A network of another shape than the checkpoint's fails here, naming the checkpoint
+    and the weights that differ.
+
+    >>> import tempfile, torch
+    >>> from torchrl.data import Categorical
+    >>> from vpp.agents.dqn import DQNAgent, DQNConfig
+    >>> agent = DQNAgent(torch.nn.Linear(3, 4), ["obs"], Categorical(4, shape=(1,)), DQNConfig())
+    >>> path = save_checkpoint(tempfile.mkdtemp() + "/last.pt", agent, frames=0)
+    >>> actor = load_actor(path, torch.nn.Linear(3, 4), ["obs"], num_actions=4)
+    >>> torch.equal(actor.module[0].module.weight, agent.actor.module[0].module.weight)
+    True
+    """
+    actor = make_actor(qnet, in_keys, num_actions, action_mask, device)
+    try:
+        actor.load_state_dict(actor_state(path))
+    except RuntimeError as error:  # missing, unexpected or mis-shaped weights
+        raise ValueError(f"{path} does not fit this network: {error}") from error
+    return actor.to(device)

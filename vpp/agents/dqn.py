@@ -40,13 +40,50 @@ from torchrl.envs import MultiStepTransform
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
-__all__ = ["ACTION_MASK_KEY", "DQNAgent", "DQNConfig", "with_epsilon"]
+from vpp.envs.keys import KEYS
+
+__all__ = ["ACTION_MASK_KEY", "DQNAgent", "DQNConfig", "epsilon_greedy", "make_actor", "with_epsilon"]
 
 #: ``DQNConfig.precision`` to the autocast dtype of the update's forward passes.
 PRECISIONS: dict[str, torch.dtype | None] = {"fp32": None, "bf16": torch.bfloat16}
 
 #: The observation key of the allowed actions ``(..., A)`` (bool), TorchRL's convention.
-ACTION_MASK_KEY = "action_mask"
+ACTION_MASK_KEY = KEYS.action_mask
+
+#: What TorchRL's ``MultiStepTransform`` adds that the loss never reads: the per-step
+#: reward it replaced, and the root ``gamma`` and ``nonterminal`` (the loss bootstraps
+#: with ``gamma ** steps_to_next_obs``). Not stored, so n-step transitions stay small.
+_MULTISTEP_EXTRAS = (("next", "original_reward"), "gamma", "nonterminal")
+
+
+def make_actor(
+    qnet: torch.nn.Module,
+    in_keys: Sequence[str],
+    num_actions: int,
+    action_mask: bool = False,
+    device: torch.device | str = "cpu",
+) -> QValueActor:
+    """The greedy Q-value actor over ``qnet`` (TorchRL's ``QValueActor``): reads
+    ``in_keys`` (and ``action_mask`` if asked), writes ``action_value`` and ``action``.
+
+    What :class:`DQNAgent` acts with, and all an evaluation needs (no optimiser, no
+    buffer): see :func:`vpp.agents.checkpoint.load_actor`.
+    """
+    device = torch.device(device)
+    spec = Categorical(int(num_actions), device=device)
+    module = TensorDictModule(qnet.to(device), in_keys=list(in_keys), out_keys=["action_value"])
+    mask_key = ACTION_MASK_KEY if action_mask else None
+    return QValueActor(module, spec=spec, action_space="categorical", action_mask_key=mask_key)
+
+
+def epsilon_greedy(actor: QValueActor, epsilon: float, action_mask: bool = False) -> TensorDictSequential:
+    """``actor`` with a fixed exploration rate (TorchRL's ``EGreedyModule``): a uniformly
+    drawn action (among the allowed ones with ``action_mask``) with probability ``epsilon``."""
+    spec = actor.spec["action"] if "action" in actor.spec.keys() else actor.spec  # noqa: SIM118 (a spec)
+    device = next(actor.parameters()).device
+    mask_key = ACTION_MASK_KEY if action_mask else None
+    noise = EGreedyModule(spec.clone(), eps_init=epsilon, eps_end=epsilon, device=device, action_mask_key=mask_key)
+    return TensorDictSequential(actor, noise)
 
 
 @dataclass
@@ -162,11 +199,10 @@ class DQNAgent:
         self.device = torch.device(device)
         # Per-sample spec: the env's is batched (shape (B,)), the actor's is one action.
         spec = Categorical(int(action_spec.space.n), dtype=action_spec.dtype, device=self.device)
-        module = TensorDictModule(qnet.to(self.device), in_keys=list(in_keys), out_keys=["action_value"])
         mask_key = ACTION_MASK_KEY if config.action_mask else None
         #: What the policy reads from an observation: the network's inputs, and the mask.
         self.observation_keys = [*in_keys, *([mask_key] if mask_key else [])]
-        self.actor = QValueActor(module, spec=spec, action_space="categorical", action_mask_key=mask_key)
+        self.actor = make_actor(qnet, in_keys, spec.space.n, config.action_mask, self.device)
         self.exploration = EGreedyModule(
             spec,
             eps_init=config.eps_start,
@@ -255,7 +291,7 @@ class DQNAgent:
                 return 0
             for flag in ("terminated", "done"):
                 data.set(("next", flag), data.get(("next", f"_{flag}_at_end")))
-            data = data.exclude(("next", "_terminated_at_end"), ("next", "_done_at_end"), ("next", "reward_orig"))
+            data = data.exclude(("next", "_terminated_at_end"), ("next", "_done_at_end"), *_MULTISTEP_EXTRAS)
         flat = data.reshape(-1).to(self.device)
         self.buffer.extend(flat)
         return flat.numel()
@@ -299,6 +335,8 @@ class DQNAgent:
             "episodes": self.episodes,
             "updates": self.updates,
             "beta": self.beta,
+            # HardUpdate counts updates since its last copy; a resumed run copies on the same updates.
+            "hard_update_counter": int(getattr(self.target_updater, "counter", 0)),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -309,6 +347,8 @@ class DQNAgent:
         self.frames = int(state["frames"])
         self.episodes = int(state["episodes"])
         self.updates = int(state.get("updates", 0))
+        if isinstance(self.target_updater, HardUpdate):
+            self.target_updater.counter = int(state.get("hard_update_counter", 0))
         if self.config.prioritized:
             self.buffer.sampler.beta = float(state["beta"])
 
@@ -319,8 +359,4 @@ def with_epsilon(agent: DQNAgent, epsilon: float) -> TensorDictSequential:
     A greedy policy can lock into a loop (a refused move repeated forever); a little noise
     gets it out, as does the action mask (``DQNConfig.action_mask``) for that kind of loop.
     """
-    mask_key = ACTION_MASK_KEY if agent.config.action_mask else None
-    noise = EGreedyModule(
-        agent.exploration.spec.clone(), eps_init=epsilon, eps_end=epsilon, device=agent.device, action_mask_key=mask_key
-    )
-    return TensorDictSequential(agent.actor, noise)
+    return epsilon_greedy(agent.actor, epsilon, agent.config.action_mask)

@@ -1,8 +1,9 @@
-"""The common part of the learning-free policies: a TensorDict module bound to one P3D env.
+"""The common part of the learning-free policies: a TensorDict module bound to one env.
 
-A policy reads what it needs from the env it was made for (poses, the workspace, the
-belief; never the ground truth) and writes ``action`` into the tensordict it is given, so
-it plugs into ``env.rollout`` and the evaluation runner like TorchRL's own actors.
+A policy reads what it needs from the env it was made for, through the
+:class:`~vpp.envs.ViewPlanningEnv` protocol (poses, the workspace, the belief; never the
+ground truth), and writes ``action`` into the tensordict it is given, so it plugs into
+``env.rollout`` and the evaluation runner like TorchRL's own actors.
 """
 
 from __future__ import annotations
@@ -14,20 +15,24 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
 
+from vpp.envs.base import ViewPlanningEnv, missing_members
 from vpp.envs.p3d import P3DEnv
 
-__all__ = ["EnvPolicy", "p3d_base"]
+__all__ = ["EnvPolicy", "planning_env"]
 
 
-def p3d_base(env: EnvBase, any_env: bool = False) -> P3DEnv:
-    """The :class:`P3DEnv` under ``env`` (a ``TransformedEnv`` or the env itself).
+def planning_env(env: EnvBase, free_flying: bool = False) -> ViewPlanningEnv:
+    """The view-planning env under ``env`` (a ``TransformedEnv`` or the env itself).
 
-    With ``any_env``, any env with an ``actions`` set is accepted (policies that need
-    nothing else, such as ``random``, also act in the arm env).
+    Any env that satisfies :class:`~vpp.envs.ViewPlanningEnv` (the P3D and the arm env)
+    is accepted; with ``free_flying``, only a :class:`~vpp.envs.P3DEnv` (a policy that
+    walks the whole workspace box, which the arm cannot).
     """
     base = getattr(env, "base_env", env)
-    if not isinstance(base, P3DEnv) and not (any_env and hasattr(base, "actions")):
-        raise ValueError(f"this baseline policy needs a P3D env, got {type(base).__name__}")
+    if free_flying and not isinstance(base, P3DEnv):
+        raise ValueError(f"this policy needs a P3D env (a free-flying camera), got {type(base).__name__}")
+    if not isinstance(base, ViewPlanningEnv):
+        raise ValueError(f"a policy needs a view-planning env; {type(base).__name__} lacks {missing_members(base)}")
     return base
 
 
@@ -39,11 +44,11 @@ class EnvPolicy(TensorDictModuleBase):
 
     in_keys: ClassVar[list] = []
     out_keys: ClassVar[list] = ["action"]
-    any_env: ClassVar[bool] = False  # True: needs only the env's action set
+    free_flying: ClassVar[bool] = False  # True: needs a P3D env's free-flying camera
 
     def __init__(self, env: EnvBase, seed: int = 0) -> None:
         super().__init__()
-        self.env = p3d_base(env, self.any_env)
+        self.env = planning_env(env, self.free_flying)
         self.num_actions = len(self.env.actions)
         self.generator = torch.Generator().manual_seed(int(seed))
 

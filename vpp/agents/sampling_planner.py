@@ -67,8 +67,6 @@ class RoiSamplingPlanner(EnvPolicy):
         roi_weight: of the :class:`~vpp.agents.view_gain.ViewGain`.
     """
 
-    any_env = True  # checked below: what it reads
-
     def __init__(
         self,
         env: EnvBase,
@@ -83,9 +81,6 @@ class RoiSamplingPlanner(EnvPolicy):
         roi_weight: float = 4.0,
     ) -> None:
         super().__init__(env, seed)
-        for needed in ("move_allowed", "found_cells", "belief", "geometry", "camera"):
-            if not hasattr(self.env, needed):
-                raise ValueError(f"rvp needs an env with {needed!r}, {type(self.env).__name__} has none")
         if min(roi_candidates, frontier_candidates, random_candidates) < 0:
             raise ValueError("rvp: candidate counts must be >= 0")
         if roi_candidates + frontier_candidates + random_candidates < 1:
@@ -168,7 +163,7 @@ class RoiSamplingPlanner(EnvPolicy):
 
     def _random_views(self, count: int) -> torch.Tensor:
         """``count`` random level views in the workspace, random heading."""
-        lo, hi = self.env._lower.cpu().double(), self.env._upper.cpu().double()
+        lo, hi = (bound.cpu().double() for bound in self.env.workspace)
         position = lo + (hi - lo) * torch.rand(count, 3, generator=self.generator, dtype=torch.float64)
         yaw = (2 * torch.rand(count, generator=self.generator, dtype=torch.float64) - 1) * math.pi
         zeros = torch.zeros_like(yaw)

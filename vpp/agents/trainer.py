@@ -33,6 +33,7 @@ states; episodes in flight when the run stopped start afresh).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -48,6 +49,7 @@ from tqdm.auto import tqdm
 
 from vpp.agents.checkpoint import checkpoint_info, load_checkpoint, save_checkpoint
 from vpp.agents.dqn import DQNAgent
+from vpp.envs.keys import KEYS
 
 __all__ = ["COLLECTORS", "TrainConfig", "train", "transition_keys"]
 
@@ -156,7 +158,9 @@ def train(
     if resume and ckpt_path.exists():
         frames = load_checkpoint(ckpt_path, agent)
         wall_before = checkpoint_info(ckpt_path)["wall_s"]
-        reseed = int(torch.randint(2**31 - 1, (1,)))  # new episodes, drawn from the restored RNG
+        # New episodes after a resume (drawn from the restored RNG): the envs' draws are
+        # reseeded, their scenes (a fixed scene, a pool) stay those of the run's seed.
+        reseed = int(torch.randint(2**31 - 1, (1,)))
     remaining = config.total_frames - frames
     summary = {"frames": frames, "resumed_from": frames if resume else 0}
     if remaining <= 0:
@@ -171,7 +175,7 @@ def train(
         env.set_seed(reseed)
     frames_per_batch = B * config.steps_per_batch
     collector = _make_collector(
-        config, env, agent, frames_per_batch, remaining, env_factory, seed if reseed is None else reseed, threads
+        config, env, agent, frames_per_batch, remaining, env_factory, seed, threads, stream_seed=reseed
     )
     # Shared-memory weights reach async CPU workers by themselves; Ray and CUDA need pushes.
     push_weights = config.collector == "ray" or (config.collector == "async" and agent.device.type != "cpu")
@@ -217,7 +221,7 @@ def train(
             timing["learn_s"] += time.perf_counter() - tick
             if finished:
                 ended = flat["next"][done]
-                recent_cov = (recent_cov + ended["coverage", "roi_observable"].reshape(-1).tolist())[-20:]
+                recent_cov = (recent_cov + ended[KEYS.roi_coverage].reshape(-1).tolist())[-20:]
                 _log_episodes(logger, ended, frames)
             bar.update(flat.numel())
             fps = (frames - start_frames) / max(1e-9, time.perf_counter() - start)
@@ -261,12 +265,19 @@ def _make_collector(
     env_factory: Callable[..., EnvBase] | None,
     seed: int,
     threads: int | None,
+    stream_seed: int | None = None,
 ):
-    """The collector ``config.collector`` names, for ``frames`` frames in batches of ``frames_per_batch``."""
+    """The collector ``config.collector`` names, for ``frames`` frames in batches of ``frames_per_batch``.
+
+    Worker ``i`` builds its env with ``seed + 1000 i`` (its scenes); with ``stream_seed``
+    (a resumed run) the env's draws are then reseeded, so its scenes stay the same.
+    """
     if config.collector == "sync":
         return Collector(env, agent.policy, frames_per_batch=frames_per_batch, total_frames=frames)
     if env_factory is None:
         raise ValueError(f"train: collector={config.collector!r} builds its env in a worker and needs env_factory")
+    if stream_seed is not None:
+        env_factory = functools.partial(_reseeded_env, env_factory, stream_seed)
     # Process collectors want a whole number of batches.
     total = math.ceil(frames / frames_per_batch) * frames_per_batch
     seeds = [{"seed": seed + 1000 * i} for i in range(config.workers)]
@@ -278,6 +289,14 @@ def _make_collector(
     from vpp.agents.ray_collector import make_ray_collector  # Ray is an optional extra
 
     return make_ray_collector(env_factory, agent.policy, seeds, frames_per_batch, total, address=config.ray_address)
+
+
+def _reseeded_env(env_factory: Callable[..., EnvBase], stream_seed: int, seed: int) -> EnvBase:
+    """``env_factory(seed=seed)`` with its draws reseeded from ``stream_seed`` (picklable
+    through ``functools.partial``, for worker processes)."""
+    env = env_factory(seed=seed)
+    env.set_seed(stream_seed + seed)
+    return env
 
 
 def _log(logger, step: int, values: dict[str, float]) -> None:
@@ -293,7 +312,7 @@ def _log_episodes(logger, ended: TensorDictBase, frames: int) -> None:
         frames,
         {
             "episode_return": float(ended["episode_reward"].mean()),
-            "episode_roi_coverage": float(ended["coverage", "roi_observable"].mean()),
-            "episode_occupied_coverage": float(ended["coverage", "occupied_observable"].mean()),
+            "episode_roi_coverage": float(ended[KEYS.roi_coverage].mean()),
+            "episode_occupied_coverage": float(ended[KEYS.occupied_coverage].mean()),
         },
     )

@@ -22,7 +22,7 @@ from collections.abc import Iterator
 
 import torch
 
-from vpp.envs.p3d import P3DEnv
+from vpp.envs.base import ViewPlanningEnv
 from vpp.sensor.camera import PinholeCamera, rotation_from_ypr, world_rays
 from vpp.world.belief import BeliefMap
 from vpp.world.grid import GridGeometry
@@ -35,7 +35,7 @@ class ViewGain:
     """Scores camera poses by the unknown cells their (subsampled) rays would reach.
 
     Args:
-        env: the P3D env whose belief, grid and camera are used.
+        env: the env (a :class:`~vpp.envs.ViewPlanningEnv`) whose belief, grid and camera are used.
         rays: rays across the image (``rays * 3 // 4`` down).
         roi_weight: weight of an unknown cell with a face neighbour believed ROI.
         max_range: how far a ray is followed (default: the camera's range).
@@ -43,9 +43,14 @@ class ViewGain:
     """
 
     def __init__(
-        self, env: P3DEnv, rays: int = 16, roi_weight: float = 4.0, max_range: float | None = None, chunk: int = 64
+        self,
+        env: ViewPlanningEnv,
+        rays: int = 16,
+        roi_weight: float = 4.0,
+        max_range: float | None = None,
+        chunk: int = 64,
     ) -> None:
-        cam = getattr(env.camera, "camera", env.camera)  # the P3D env's DepthCamera, or a PinholeCamera
+        cam = env.pinhole
         self.env = env
         self.camera = PinholeCamera(
             h_fov_deg=cam.h_fov_deg,

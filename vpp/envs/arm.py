@@ -1,9 +1,9 @@
 """The paper's second experiment without ROS: an RGB-D camera on a robot arm, in PyBullet.
 
-:class:`ArmEnv` is a batched TorchRL ``EnvBase`` with the same outputs as
-:class:`~vpp.envs.P3DEnv` (``pose``, ``pose_delta``, new-cell counts, ``collision``,
-``coverage``, the ``belief`` by reference), so the same observation-map, pose-history and
-reward transforms, the same networks and the same policies plug in
+:class:`ArmEnv` is a batched TorchRL env on the same base as :class:`~vpp.envs.P3DEnv`
+(:class:`~vpp.envs.base.ViewPlanningEnvBase`: ``pose``, ``pose_delta``, new-cell counts,
+``collision``, ``coverage``, the ``belief`` by reference), so the same observation-map,
+pose-history and reward transforms, the same networks and the same policies plug in
 (:func:`vpp.make_arm_env`). Each environment is one :class:`~vpp.envs.arm_sim.ArmSim`:
 a Franka Panda on a pole among four plants (two of them with fruit), headless.
 
@@ -33,19 +33,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 from scipy.ndimage import binary_erosion
-from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Categorical, Composite, NonTensor, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.data import TensorSpec, Unbounded
 
 from vpp.envs.actions import ActionSet
 from vpp.envs.arm_sim import ArmSim
-from vpp.envs.p3d import COVERAGE_KEYS
+from vpp.envs.base import TargetCells, ViewPlanningEnvBase
+from vpp.envs.keys import KEYS
 from vpp.scene.layout import PlantSource, Scene, place_plants
 from vpp.scene.plants import PlantParams, cached_plant
 from vpp.scene.templates import PlantTemplate
@@ -91,6 +89,13 @@ class ArmConfig:
         start_distance, start_height, start_pitch_deg: the camera's start, from the
             pole's axis and above the arm's base, looking outward between two plants and
             a little down (the arm reaches a level view that close to its base badly).
+        shoulder_height: the arm's shoulder (its second joint) above its base: the
+            Panda's first link is 0.333 m long.
+        reach: how far from the shoulder a camera target may lie (m); the Panda
+            reaches 0.855 m to its flange, less with the camera on it.
+        base_clearance: targets keep this far (m) above the arm's base.
+        pitch_limit_deg: the pitch actions stop here (the arm holds a steeper view
+            badly; the free-flying P3D camera stops at 60 degrees).
     """
 
     world_size: tuple[float, float, float] = (2.4, 2.4, 1.4)
@@ -114,6 +119,10 @@ class ArmConfig:
     start_distance: float = 0.5
     start_height: float = 0.45
     start_pitch_deg: float = 17.0
+    shoulder_height: float = 0.333
+    reach: float = 0.8
+    base_clearance: float = 0.05
+    pitch_limit_deg: float = 80.0
     plants: tuple[PlantSource, ...] = field(default=("default",))
 
     def __post_init__(self) -> None:
@@ -125,8 +134,10 @@ class ArmConfig:
             )
         if self.control not in ("position", "teleport"):
             raise ValueError(f"ArmConfig.control must be 'position' or 'teleport', got {self.control!r}")
-        if self.time_budget <= 0 or self.move_step <= 0 or self.max_range <= 0:
-            raise ValueError("ArmConfig: time_budget, move_step and max_range must be positive")
+        if self.time_budget <= 0 or self.move_step <= 0 or self.max_range <= 0 or self.reach <= 0:
+            raise ValueError("ArmConfig: time_budget, move_step, max_range and reach must be positive")
+        if not 0 < self.pitch_limit_deg < 90:
+            raise ValueError(f"ArmConfig.pitch_limit_deg must lie in (0, 90), got {self.pitch_limit_deg}")
 
     @property
     def camera(self) -> PinholeCamera:
@@ -167,7 +178,7 @@ def red_pixels(rgb: np.ndarray, min_red: int = 120, max_other: float = 0.5) -> n
     return (red >= min_red) & (green < max_other * red) & (blue < max_other * red)
 
 
-class ArmEnv(EnvBase):
+class ArmEnv(ViewPlanningEnvBase):
     """Batched robot-arm environment; outputs as :class:`~vpp.envs.P3DEnv` plus ``sim_time``.
 
     Args:
@@ -177,14 +188,14 @@ class ArmEnv(EnvBase):
     """
 
     def __init__(self, num_envs: int = 1, config: ArmConfig | None = None, seed: int | None = 0) -> None:
-        super().__init__(device=torch.device("cpu"), batch_size=torch.Size([num_envs]))
-        self.config = config or ArmConfig()
-        cfg = self.config
-        self.scene = cfg.scene()
-        self.geometry = GridGeometry.from_bounds((0.0, 0.0, 0.0), cfg.world_size, cfg.resolution)
-        self.actions = ActionSet.standard(
-            move_step=cfg.move_step, turn_step_deg=cfg.turn_step_deg, pitch_limit_deg=80.0
+        cfg = config or ArmConfig()
+        geometry = GridGeometry.from_bounds((0.0, 0.0, 0.0), cfg.world_size, cfg.resolution)
+        actions = ActionSet.standard(
+            move_step=cfg.move_step, turn_step_deg=cfg.turn_step_deg, pitch_limit_deg=cfg.pitch_limit_deg
         )
+        super().__init__(num_envs, actions, geometry, "probabilistic", cfg.action_mask, "cpu")
+        self.config = cfg
+        self.scene = cfg.scene()
         self.camera = cfg.camera
         base = (*cfg.pole, cfg.pole_height)
         self.sims = [
@@ -192,61 +203,45 @@ class ArmEnv(EnvBase):
         ]
         self.belief = BeliefMap(self.geometry, num_envs, mode="probabilistic")
         labels = self.scene.ground_truth.labels.reshape(-1)
-        self._roi_cells = torch.nonzero(labels == Label.ROI).squeeze(-1)
-        self._occupied_cells = torch.nonzero(labels == Label.OCCUPIED).squeeze(-1)
+        # No observability analysis for the arm's reach: every true cell is a target.
+        targets = TargetCells.all_observable(
+            torch.nonzero(labels == Label.ROI).squeeze(-1), torch.nonzero(labels == Label.OCCUPIED).squeeze(-1)
+        )
+        self._set_targets([targets] * num_envs)
         self._rays = self.camera.ray_directions(dtype=torch.float64).reshape(-1, 3)
         # Where the camera may go, as planners see it (the inverse kinematics decides at
         # execution): within the arm's reach of its shoulder, above the pole, in the world.
-        self.shoulder = torch.tensor([*cfg.pole, cfg.pole_height + 0.333], dtype=torch.float64)
-        self.reach = 0.8
-        lower = torch.tensor([cfg.pole[0] - self.reach, cfg.pole[1] - self.reach, cfg.pole_height + 0.05])
+        self.shoulder = torch.tensor([*cfg.pole, cfg.pole_height + cfg.shoulder_height], dtype=torch.float64)
+        self.reach = cfg.reach
+        lower = torch.tensor([cfg.pole[0] - self.reach, cfg.pole[1] - self.reach, cfg.pole_height + cfg.base_clearance])
         upper = torch.tensor([cfg.pole[0] + self.reach, cfg.pole[1] + self.reach, self.shoulder[2] + self.reach])
         world = torch.tensor(cfg.world_size, dtype=torch.float64)
         self._lower = lower.double().clamp(min=0.0)
         self._upper = torch.minimum(upper.double(), world)
         self._boxes = torch.tensor([[p.box_min, p.box_max] for p in self.scene.plants], dtype=torch.float64)
-        B = num_envs
-        self.pose = torch.zeros(B, 6, dtype=torch.float64)
-        self.clock = torch.zeros(B, 1, dtype=torch.float64)
-        self._last = {
-            "pose_delta": torch.zeros(B, 6),
-            "new_roi": torch.zeros(B, 1, dtype=torch.int64),
-            "new_occupied": torch.zeros(B, 1, dtype=torch.int64),
-            "new_free": torch.zeros(B, 1, dtype=torch.int64),
-            "collision": torch.zeros(B, 1, dtype=torch.bool),
-        }
-        self._make_specs()
-        self.set_seed(0 if seed is None else seed)
+        self.clock = torch.zeros(num_envs, 1, dtype=torch.float64)
+        self._finish_init(seed)
 
-    def _make_specs(self) -> None:
-        B = self.batch_size
-        count = Unbounded(shape=(*B, 1), dtype=torch.int64)
-        self.observation_spec = Composite(
-            pose=Unbounded(shape=(*B, 6), dtype=torch.float32),
-            pose_delta=Unbounded(shape=(*B, 6), dtype=torch.float32),
-            new_roi=count.clone(),
-            new_occupied=count.clone(),
-            new_free=count.clone(),
-            collision=Categorical(2, shape=(*B, 1), dtype=torch.bool),
-            **(
-                {"action_mask": Categorical(2, shape=(*B, len(self.actions)), dtype=torch.bool)}
-                if self.config.action_mask
-                else {}
-            ),
-            sim_time=Unbounded(shape=(*B, 1), dtype=torch.float32),
-            coverage=Composite(
-                {k: Bounded(0.0, 1.0, shape=(*B, 1), dtype=torch.float32) for k in COVERAGE_KEYS}, shape=B
-            ),
-            belief=NonTensor(shape=B),
-            shape=B,
-        )
-        self.action_spec = Categorical(len(self.actions), shape=B, dtype=torch.int64)
-        self.reward_spec = Unbounded(shape=(*B, 1), dtype=torch.float32)
-        flag = Categorical(2, shape=(*B, 1), dtype=torch.bool)
-        self.done_spec = Composite(done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=B)
+    @property
+    def pinhole(self) -> PinholeCamera:
+        """The camera's optics."""
+        return self.camera
+
+    def _extra_specs(self) -> dict[str, TensorSpec]:
+        return {KEYS.sim_time: Unbounded(shape=(*self.batch_size, 1), dtype=torch.float32)}
+
+    def _extra_outputs(self) -> dict[str, torch.Tensor]:
+        return {KEYS.sim_time: self.clock.float()}
+
+    def _truncated(self) -> torch.Tensor:
+        return self.clock >= self.config.time_budget
 
     def _set_seed(self, seed: int | None) -> None:
         self._generator = torch.Generator().manual_seed(0 if seed is None else int(seed))
+
+    def scene_of(self, index: int) -> Scene:
+        """The one scene every environment plays in."""
+        return self.scene
 
     # ------------------------------------------------------------------ reset
     def _start(self, b: int) -> None:
@@ -276,53 +271,36 @@ class ArmEnv(EnvBase):
             )
         self.pose[b] = torch.from_numpy(sim.camera_pose())
 
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        B = self.batch_size[0]
-        mask = None if tensordict is None else tensordict.get("_reset", None)
-        rows = range(B) if mask is None else torch.nonzero(mask.reshape(B)).reshape(-1).tolist()
-        reset = torch.zeros(B, dtype=torch.bool)
-        for b in rows:
+    def _start_episodes(self, rows: torch.Tensor) -> None:
+        for b in rows.tolist():
             self._start(b)
             self.clock[b] = 0.0
-            reset[b] = True
+        reset = torch.zeros(self.batch_size[0], dtype=torch.bool)
+        reset[rows] = True
         self.belief.reset(env_mask=reset)
-        for key in self._last:
-            self._last[key][reset] = 0
-        self._sense(list(rows))
-        out = self._outputs(torch.zeros(B, 1, dtype=torch.bool), torch.zeros(B, 1, dtype=torch.bool))
-        del out["reward"]
-        return out
+        self._frame(rows)
 
-    # ------------------------------------------------------------------ step
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action").reshape(-1).long()
-        before = self.pose.clone()
-        candidate = self.actions.apply(before, action)
+    # ------------------------------------------------------------------ moving and sensing
+    def _move(self, action: torch.Tensor) -> torch.Tensor:
+        candidate = self.actions.apply(self.pose.clone(), action)
+        refused = torch.zeros(self.batch_size[0], dtype=torch.bool)
         for b, sim in enumerate(self.sims):
             result = sim.move_camera(candidate[b].numpy())
-            self._last["collision"][b] = not result.executed
+            refused[b] = not result.executed
             if result.executed:
                 self.clock[b] += result.seconds
                 self.pose[b] = torch.from_numpy(sim.camera_pose())
-        self._last["pose_delta"] = self.actions.pose_delta(before, self.pose).float()
-        self._sense(list(range(self.batch_size[0])))
-        coverage = self._coverage()
-        found_all = coverage["roi"][0] >= coverage["roi"][1].clamp(min=1)
-        terminated = found_all.unsqueeze(-1)
-        truncated = self.clock >= self.config.time_budget
-        return self._outputs(terminated, truncated, coverage)
+        return refused
 
-    def _sense(self, rows: Sequence[int]) -> None:
-        """One RGB-D frame per environment of ``rows`` into the belief."""
-        rows = list(rows)
-        if not rows:
-            return
-        n, R = len(rows), self._rays.shape[0]
+    def _sense(self, belief: BeliefMap, rows: torch.Tensor) -> torch.Tensor:
+        """One RGB-D frame per environment of ``rows`` into ``belief``; the new-cell counts."""
+        rows_list = rows.tolist()
+        n, R = len(rows_list), self._rays.shape[0]
         origins = self.pose[rows, :3].clone()
         directions = torch.einsum("bij,rj->bri", rotation_from_ypr(self.pose[rows, 3:6]), self._rays)
         distance = torch.empty(n, R, dtype=torch.float64)
         is_roi = torch.empty(n, R, dtype=torch.bool)
-        for i, b in enumerate(rows):
+        for i, b in enumerate(rows_list):
             depth, rgb, seg = self.sims[b].render()
             if self.config.roi_detection == "color":
                 roi = red_pixels(rgb)
@@ -334,46 +312,9 @@ class ArmEnv(EnvBase):
             # puts it inside the cell it hit, not the free one in front.
             distance[i] = torch.from_numpy(depth.reshape(-1)) + 0.25 * self.geometry.resolution
             is_roi[i] = torch.from_numpy(roi.reshape(-1))
-        index = torch.tensor(rows)
-        whole = n == self.batch_size[0]
-        belief = self.belief if whole else self.belief.rows(index)
-        counts = integrate_points(belief, origins, directions, distance, is_roi, self.camera.max_range)
-        if not whole:
-            self.belief.set_rows(index, belief)
-        self._last["new_roi"][index] = counts[:, Label.ROI : Label.ROI + 1]
-        self._last["new_occupied"][index] = counts[:, Label.OCCUPIED : Label.OCCUPIED + 1]
-        self._last["new_free"][index] = counts[:, Label.FREE : Label.FREE + 1]
+        return integrate_points(belief, origins, directions, distance, is_roi, self.camera.max_range)
 
-    # ------------------------------------------------------------------ outputs
-    def _coverage(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        out = {}
-        for name, cells in (("roi", self._roi_cells), ("occupied", self._occupied_cells)):
-            total = torch.full((self.batch_size[0],), cells.numel())
-            out[name] = out[name + "_observable"] = ((self.found_cells(name) >= 0).sum(1), total)
-        return out
-
-    def _outputs(self, terminated, truncated, coverage=None) -> TensorDictBase:
-        B = self.batch_size
-        coverage = coverage or self._coverage()
-        ratios = {k: (f.float() / t.clamp(min=1).float()).unsqueeze(-1) for k, (f, t) in coverage.items()}
-        done = terminated | truncated
-        out = TensorDict(
-            {
-                "pose": self.pose.float(),
-                **{k: v.clone() for k, v in self._last.items()},
-                **({"action_mask": self.executable_actions()} if self.config.action_mask else {}),
-                "sim_time": self.clock.float(),
-                "coverage": TensorDict(ratios, batch_size=B),
-                "reward": torch.zeros(*B, 1),
-                "done": done,
-                "terminated": terminated.clone(),
-                "truncated": truncated.clone(),
-            },
-            batch_size=B,
-        )
-        out.set_non_tensor("belief", self.belief)
-        return out
-
+    # ------------------------------------------------------------------ where the camera may go
     def executable_actions(self) -> torch.Tensor:
         """``(B, A)`` bool: which actions the arm would execute, and so change the pose.
 
@@ -401,13 +342,6 @@ class ArmEnv(EnvBase):
         boxes = self._boxes
         in_box = ((position[:, None] >= boxes[None, :, 0]) & (position[:, None] <= boxes[None, :, 1])).all(-1)
         return inside & near & ~in_box.any(-1)
-
-    def found_cells(self, name: str) -> torch.Tensor:
-        """As :meth:`vpp.envs.P3DEnv.found_cells`: the true cells of ``name`` the belief holds."""
-        cells = self._roi_cells if name == "roi" else self._occupied_cells
-        labels = self.belief.labels_at(cells.expand(self.batch_size[0], -1))
-        found = (labels == Label.ROI) if name == "roi" else (labels >= Label.OCCUPIED)
-        return torch.where(found, cells.expand_as(labels), -1)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         for sim in self.sims:

@@ -21,14 +21,15 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
-from vpp.envs.p3d import COVERAGE_KEYS
+from vpp.envs.base import ViewPlanningEnv
+from vpp.envs.keys import COVERAGE_KEYS, KEYS
 from vpp.evaluation.fruits import FRUIT_KEYS, fruit_metrics
 from vpp.evaluation.metrics import area_under_curve, mean_ci
 
 __all__ = ["run_episodes", "summarise", "write_results"]
 
 #: What the arm env adds to the records: its clock and the fruit metrics.
-_ARM_KEYS = ("sim_time", *FRUIT_KEYS)
+_ARM_KEYS = (KEYS.sim_time, *FRUIT_KEYS)
 
 
 class _Timed:
@@ -68,20 +69,20 @@ def run_episodes(
     bar = tqdm(total=steps, desc=f"{label} ({env.batch_size[0]} side by side)", unit="step", disable=not progress)
 
     fruit_steps: list[list[dict[str, float]]] = []
-    base = getattr(env, "base_env", env)
+    base: ViewPlanningEnv = getattr(env, "base_env", env)
 
     def record_fruits() -> None:
-        found = base.found_cells("roi")
+        found = base.found_cells(KEYS.roi)
         fruit_steps.append(
             [
-                fruit_metrics(found[b], base.geometry, _scene_of(base, b).fruits, _truth_of(base, b))
+                fruit_metrics(found[b], base.geometry, base.scene_of(b).fruits, _truth_of(base, b))
                 for b in range(found.shape[0])
             ]
         )
 
     def advance(_env, td: TensorDictBase) -> None:  # TorchRL calls it after every step but the last
         bar.update(1)
-        bar.set_postfix(roi_cov=f"{float(td['next', 'coverage', 'roi_observable'].mean()):.2f}")
+        bar.set_postfix(roi_cov=f"{float(td['next'][KEYS.roi_coverage].mean()):.2f}")
         if fruits:
             record_fruits()
 
@@ -97,18 +98,18 @@ def run_episodes(
     finally:
         bar.close()
     nxt = td["next"]
-    out = {key: nxt["coverage", key].squeeze(-1).cpu() for key in COVERAGE_KEYS}
-    out["new_free"] = nxt["new_free"].squeeze(-1).cpu()
-    out["collision"] = nxt["collision"].squeeze(-1).cpu()
-    pose = nxt["pose"].cpu()
-    start = td["pose"][:, :1].cpu()
+    out = {key: nxt[KEYS.coverage, key].squeeze(-1).cpu() for key in COVERAGE_KEYS}
+    for key in (KEYS.new_free, KEYS.collision):
+        out[key] = nxt[key].squeeze(-1).cpu()
+    pose = nxt[KEYS.pose].cpu()
+    start = td[KEYS.pose][:, :1].cpu()
     moves = torch.cat((start, pose), dim=1)[:, :, :3].diff(dim=1).norm(dim=-1)
     out["path_length"] = moves.cumsum(dim=1)
     per_step = torch.tensor(timed.seconds, dtype=torch.float64) * 1e3 / env.batch_size[0]
     out["decision_ms"] = per_step[: pose.shape[1]].expand(pose.shape[0], -1).clone()
     out["pose"] = pose
-    if "sim_time" in nxt.keys():  # noqa: SIM118 (a TensorDict has no `in`)
-        out["sim_time"] = nxt["sim_time"].squeeze(-1).cpu().double()
+    if KEYS.sim_time in nxt.keys():  # noqa: SIM118 (a TensorDict has no `in`)
+        out[KEYS.sim_time] = nxt[KEYS.sim_time].squeeze(-1).cpu().double()
     if fruit_steps:
         for key in FRUIT_KEYS:
             metric = key.removeprefix("fruit_")
@@ -129,33 +130,28 @@ def run_episodes(
     return out
 
 
-def _scene_of(base, b: int):
-    """The scene of environment ``b``: the P3D env's episode scene, or the arm env's one scene."""
-    return base.episode_scene(b).scene if hasattr(base, "episode_scene") else base.scene
-
-
-def _truth_of(base, b: int) -> torch.Tensor:
-    return _scene_of(base, b).ground_truth.labels.reshape(-1)
+def _truth_of(base: ViewPlanningEnv, b: int) -> torch.Tensor:
+    return base.scene_of(b).ground_truth.labels.reshape(-1)
 
 
 def summarise(records: Mapping[str, torch.Tensor]) -> dict[str, float]:
     """Per-policy figures: final coverage (observable and all), AUC, means with 95 % CI."""
     summary: dict[str, float] = {}
-    for name, key in (("roi", "roi_observable"), ("occupied", "occupied_observable")):
+    for name, key in ((KEYS.roi, KEYS.roi_observable), (KEYS.occupied, KEYS.occupied_observable)):
         mean, half = mean_ci(records[key][:, -1])
         summary[f"{name}_coverage"], summary[f"{name}_coverage_ci"] = mean, half
         mean, half = mean_ci(area_under_curve(records[key]))
         summary[f"{name}_auc"], summary[f"{name}_auc_ci"] = mean, half
-        summary[f"{name}_coverage_all"] = mean_ci(records[key.removesuffix("_observable")][:, -1])[0]
+        summary[f"{name}_coverage_all"] = mean_ci(records[name][:, -1])[0]
     for key in _ARM_KEYS:
         if key in records:
             summary[key], summary[f"{key}_ci"] = mean_ci(records[key][:, -1])
-    summary["collisions"] = mean_ci(records["collision"].sum(1).double())[0]
+    summary["collisions"] = mean_ci(records[KEYS.collision].sum(1).double())[0]
     summary["path_length_m"] = mean_ci(records["path_length"][:, -1])[0]
-    summary["free_cells"] = mean_ci(records["new_free"].sum(1).double())[0]
+    summary["free_cells"] = mean_ci(records[KEYS.new_free].sum(1).double())[0]
     summary["decision_ms"] = float(records["decision_ms"].mean())
-    summary["episodes"] = int(records["roi_observable"].shape[0])
-    summary["steps"] = int(records["roi_observable"].shape[1])
+    summary["episodes"] = int(records[KEYS.roi_observable].shape[0])
+    summary["steps"] = int(records[KEYS.roi_observable].shape[1])
     return summary
 
 
@@ -163,13 +159,13 @@ def write_results(out_dir: str | Path, results: Mapping[str, Mapping[str, torch.
     """Write ``steps.csv``, ``summary.json`` and ``results.md``; returns the summary."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    columns = [*COVERAGE_KEYS, "new_free", "collision", "path_length", "decision_ms"]
+    columns = [*COVERAGE_KEYS, KEYS.new_free, KEYS.collision, "path_length", "decision_ms"]
     columns += [k for k in _ARM_KEYS if all(k in r for r in results.values())]
     with open(out_dir / "steps.csv", "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["policy", "episode", "step", *columns])
         for policy, records in results.items():
-            episodes, steps = records["roi_observable"].shape
+            episodes, steps = records[KEYS.roi_observable].shape
             for e in range(episodes):
                 for t in range(steps):
                     writer.writerow([policy, e, t + 1, *(float(records[c][e, t]) for c in columns)])

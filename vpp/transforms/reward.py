@@ -41,6 +41,8 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
+from vpp.envs.keys import KEYS
+
 __all__ = ["REWARD_TERMS", "ExplorationReward", "RewardTerm", "reward_term"]
 
 #: A reward term: the step's tensordict in, ``(B, 1)`` values out.
@@ -65,11 +67,11 @@ def _key(key: str) -> RewardTerm:
 
 
 for _name, _entry in {
-    "roi": "new_roi",
-    "occupied": "new_occupied",
-    "free": "new_free",
-    "visit": "new_visits",
-    "collision": "collision",
+    "roi": KEYS.new_roi,
+    "occupied": KEYS.new_occupied,
+    "free": KEYS.new_free,
+    "visit": "new_visits",  # VisitMap's output, not the env's
+    "collision": KEYS.collision,
 }.items():
     reward_term(_name)(_key(_entry))
 

@@ -30,6 +30,7 @@ from matplotlib.patches import Patch
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 from tensordict import TensorDictBase
 
+from vpp.envs.keys import KEYS
 from vpp.scene.layout import Scene
 from vpp.world.grid import LabelGrid
 from vpp.world.labels import NUM_LABELS, Label
@@ -307,8 +308,8 @@ def episode_figures(
     td = env.rollout(steps, policy=random_policy)
     poses = torch.cat((td["pose"][0, :1], td["next", "pose"][0]))
     taken = poses.shape[0] - 1
-    coverage = float(td["next", "coverage", "roi_observable"][0, -1])
-    scene = env.base_env.episode_scene(0).scene
+    coverage = float(td["next"][KEYS.roi_coverage][0, -1])
+    scene = env.base_env.scene_of(0)
     paths = {"observation_map": out_dir / "observation_map.png", "trajectory": out_dir / "trajectory.png"}
     plot_observation_map(
         td["next", "observation_map"][0, -1],

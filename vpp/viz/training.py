@@ -16,9 +16,14 @@ import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from vpp.envs.keys import KEYS
+
 __all__ = ["plot_coverage_curves"]
 
-_PANELS = (("roi_observable", "ROI coverage (observable)"), ("occupied_observable", "occupied coverage (observable)"))
+_PANELS = (
+    (KEYS.roi_observable, "ROI coverage (observable)"),
+    (KEYS.occupied_observable, "occupied coverage (observable)"),
+)
 
 
 def plot_coverage_curves(
