@@ -28,7 +28,7 @@ python -c "import torch, warp as wp; wp.init(); print('torch', torch.__version__
 status=0
 stage "CUDA tests"
 timeout 150 python -m pytest -q -p no:xdist -p no:cacheprovider -k "cuda or device" \
-  tests/sensor tests/world tests/transforms tests/envs tests/agents/test_trainer.py 2>&1 | tail -25 | log gpu_tests.txt >&2 || status=1
+  tests/sensor tests/world tests/transforms tests/envs tests/agents/test_trainer.py tests/agents/test_dqn.py 2>&1 | tail -25 | log gpu_tests.txt >&2 || status=1
 
 stage "camera"
 timeout 90 python benchmarks/camera.py --steps 10 --batches --cuda-batches 16 256 1024 | log gpu_check.jsonl || status=1

@@ -265,3 +265,16 @@ def test_load_actor_builds_only_the_greedy_actor_and_names_a_mismatched_network(
     assert actor(states)["action"].tolist() == [1, 0, 1]
     with pytest.raises(ValueError, match=r"(?s)last\.pt does not fit this network.*module.0.module.table"):
         load_actor(path, TableQ(states=4), ["state"], num_actions=2)
+
+
+@pytest.mark.parametrize("device", ["cpu"] + (["cuda"] if torch.cuda.is_available() else []))
+def test_a_checkpoint_restores_the_random_streams_of_its_device(tmp_path, device):
+    from vpp.agents.checkpoint import load_checkpoint, save_checkpoint
+
+    agent = _agent()
+    torch.rand(1, device=device)  # the device's generator is in use
+    path = save_checkpoint(tmp_path / "last.pt", agent, frames=3)
+    expected = torch.rand(4, device=device)
+    torch.rand(7, device=device)  # the run goes on, then is killed
+    assert load_checkpoint(path, agent) == 3
+    assert torch.equal(torch.rand(4, device=device), expected)

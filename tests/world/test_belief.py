@@ -37,6 +37,18 @@ def test_ideal_cells_take_true_labels_and_count_once():
     assert belief.mark_observed(torch.tensor([0, 0, 0, 1]), cells).sum() == 0
 
 
+def test_ideal_observed_at_is_whether_a_cell_was_seen():
+    belief = BeliefMap(GEO, batch_size=2)
+    belief.reset(truth())
+    belief.mark_observed(torch.tensor([0, 1]), torch.tensor([flat(1, 1, 0), flat(2, 1, 0)]))
+    cells = torch.tensor([[flat(1, 1, 0), flat(2, 1, 0), -1]] * 2)
+    assert belief.observed_at(cells).tolist() == [[True, False, False], [False, True, False]]
+    # the same as a known label, which a seen cell holds
+    assert torch.equal(belief.observed_at(cells), belief.labels_at(cells) != Label.UNKNOWN)
+    with pytest.raises(ValueError, match="ideal"):
+        _prob().observed_at(cells)
+
+
 def test_ideal_partial_reset_forgets_only_masked_envs():
     belief = BeliefMap(GEO, batch_size=2)
     belief.reset(truth())

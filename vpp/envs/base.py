@@ -268,6 +268,8 @@ class ViewPlanningEnvBase(EnvBase):
         """Which of the target ``cells`` ``(B, K)`` (-1 padded) the belief has found: an
         ROI target must be believed ROI, an occupied one believed solid (occupied or ROI).
         In ``ideal`` mode a seen cell holds its true label, so this is "seen"."""
+        if self.belief_mode == "ideal":
+            return self.belief.observed_at(cells)
         labels = self.belief.labels_at(cells)
         found = (labels == Label.ROI) if name == KEYS.roi else (labels >= Label.OCCUPIED)
         return found & (cells >= 0)

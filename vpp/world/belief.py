@@ -260,6 +260,13 @@ class BeliefMap:
             labels = labels_from_codes(torch.gather(self.occupancy, 1, safe), torch.gather(self.roi, 1, safe))
         return torch.where(flat >= 0, labels, torch.zeros_like(labels))
 
+    def observed_at(self, flat: torch.Tensor) -> torch.Tensor:
+        """``ideal`` mode: whether the cells at per-environment flat indices ``(B, K)`` have
+        been seen (-1 entries: ``False``). A seen cell holds its true label, so for the
+        scene's target cells this is "found", at one gather instead of a label decode."""
+        self._require("ideal")
+        return (torch.gather(self.world, 1, flat.clamp(min=0)) >= KNOWN_BIT) & (flat >= 0)
+
     def labels_of(self, env: torch.Tensor, flat: torch.Tensor) -> torch.Tensor:
         """Belief labels of the cells ``(env[i], flat[i])`` (any equal shapes; -1: unknown)."""
         safe = flat.clamp(min=0)
