@@ -7,7 +7,7 @@ import torch
 from hydra import compose, initialize_config_module
 
 import vpp
-from vpp.make import PAPER_REWARD
+from vpp.make import PAPER_REWARD, env_from_config
 
 #: conf/scene/small.yaml, spelled out.
 SMALL_SCENE = {"world_size": [1.6, 1.6, 1.0], "resolution": 0.04, "num_plants": 2, "min_spacing": 0.1}
@@ -55,3 +55,57 @@ def test_action_variants():
     roll = _env(_cfg("env/actions=with_roll")).base_env.actions
     assert len(roll) == 12
     assert _env(_cfg("env.max_steps=7")).transform[-3].max_steps == 7
+
+
+# -- the paper's task: scene=paper_task sensor=paper_task, or experiment=paper_task ----------
+
+
+def _train_cfg(*overrides: str):
+    with initialize_config_module("vpp.conf", version_base="1.3"):
+        return compose("train", overrides=list(overrides))
+
+
+def test_paper_task_preset_composes(monkeypatch):
+    monkeypatch.setenv("VPP_DATA", "/data")
+    cfg = _train_cfg("experiment=paper_task")
+    assert list(cfg.scene.plants) == ["VG07_6", "VG07_6_more_occ", "VG07_6_no_fruits", "VG07_6_one_fruit"]
+    assert (cfg.scene.plant_draw, cfg.scene.placement, cfg.scene.plant_data) == ("cycle", "reference", "/data")
+    assert (cfg.scene.min_spacing, cfg.scene.wall_margin, cfg.scene.num_plants) == (0.5, 0.3, 4)
+    assert (cfg.sensor.camera.range_mode, cfg.sensor.camera.v_fov_deg, cfg.sensor.camera.max_range) == (
+        "plane",
+        74.0,
+        3.0,
+    )
+    # experiment=paper_task is experiment=paper's learner on the task ...
+    paper = _train_cfg("experiment=paper")
+    assert cfg.agent == paper.agent and cfg.train == paper.train and cfg.seed == paper.seed
+    # ... and the two groups combine with any other experiment, and with vpp-eval.
+    fast = _train_cfg("experiment=fast", "scene=paper_task", "sensor=paper_task")
+    assert fast.scene == cfg.scene and fast.sensor == cfg.sensor and fast.agent.batch_size == 256
+    with initialize_config_module("vpp.conf", version_base="1.3"):
+        evaluation = compose("evaluate", overrides=["scene=paper_task", "sensor=paper_task"])
+    assert evaluation.scene == cfg.scene and evaluation.sensor == cfg.sensor
+
+
+def test_paper_task_preset_needs_vg07_6(monkeypatch, tmp_path):
+    monkeypatch.delenv("VPP_DATA", raising=False)
+    cfg = _train_cfg("experiment=paper_task", "env.num_envs=1")
+    with pytest.raises(FileNotFoundError, match="VPP_DATA is not set"):
+        env_from_config(cfg)
+    monkeypatch.setenv("VPP_DATA", str(tmp_path))
+    with pytest.raises(FileNotFoundError, match=r"VG07_6\.binvox is missing.*zengxyu/vpp-learning"):
+        env_from_config(_train_cfg("experiment=paper_task", "env.num_envs=1"))
+
+
+def test_paper_task_preset_builds_the_env(monkeypatch, vg07_6):
+    monkeypatch.setenv("VPP_DATA", str(vg07_6.parent))
+    # At 2 cm rather than 1 cm, so that the test takes seconds (the plants are made at the scene's resolution).
+    cfg = _train_cfg("experiment=paper_task", "env.num_envs=1", "scene.resolution=0.02")
+    env = env_from_config(cfg)
+    base = env.base_env
+    assert base.pinhole.range_mode == "plane" and round(base.pinhole.plane_distance, 2) == 1.99
+    td = env.reset()
+    assert td["observation_map"].shape == (1, 20, 18, 36)
+    scene = base.sampler.draw(torch.Generator().manual_seed(0)).scene
+    assert [p.name for p in scene.plants] == ["VG07_6", "VG07_6_more_occ", "VG07_6_no_fruits", "VG07_6_one_fruit"]
+    env.rollout(3)

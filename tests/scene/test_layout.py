@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from vpp.scene import PlantParams, Scene, SceneConfig, generate_plant, make_scene
+from vpp.scene import PlantParams, PlantTemplate, Scene, SceneConfig, generate_plant, make_scene
+from vpp.scene.layout import layout_boxes
 from vpp.world import Label
 
 RES = 0.05  # coarse: 80 x 80 x 30 cells for the default 4 x 4 x 1.5 m world
@@ -49,7 +50,11 @@ def _check_scene(scene: Scene, config: SceneConfig) -> None:
         assert p.box_max[1] <= config.world_size[1] - config.wall_margin + 1e-9
         assert p.box_max[2] <= config.world_size[2] + 1e-9
         for q in scene.plants[:i]:
-            assert _footprint_gap(p, q) >= config.min_spacing - 1e-9
+            if config.placement == "spaced":
+                assert _footprint_gap(p, q) >= config.min_spacing - 1e-9
+            else:  # the reference's rule: lower corners apart, boxes may overlap
+                corners = math.hypot(p.box_min[0] - q.box_min[0], p.box_min[1] - q.box_min[1])
+                assert corners >= config.min_spacing - 1e-9
     # The collision boxes hold every non-free cell.
     assert ((gt.labels != Label.FREE) <= inside_some_box).all()
     assert not (gt.labels == Label.UNKNOWN).any()
@@ -183,3 +188,112 @@ def test_vg07_6_scene(vg07_6) -> None:
     scene = make_scene(config, seed=2, templates=[plant])
     assert len(scene.fruits) == 4 * plant.num_fruits
     _check_scene(scene, config)
+
+
+# -- the reference's placement rule ---------------------------------------------------------
+
+
+def _box_template(cells: tuple[int, int, int], resolution: float = 0.01) -> PlantTemplate:
+    """A stand-in plant: only its box matters to placement (two solid corners span it)."""
+    labels = torch.full(cells, int(Label.FREE), dtype=torch.uint8)
+    labels[0, 0, 0] = labels[-1, -1, -1] = int(Label.OCCUPIED)
+    return PlantTemplate.from_labels("box", labels, resolution)
+
+
+def _closest_gaps(boxes: torch.Tensor) -> tuple[bool, float]:
+    """Whether two of the boxes ``(P, 2, 3)`` overlap in x/y, and the least footprint gap (0: overlap)."""
+    lo, hi = boxes[:, 0, :2], boxes[:, 1, :2]
+    i, j = torch.triu_indices(len(boxes), len(boxes), 1)
+    separation = torch.maximum(lo[i] - hi[j], lo[j] - hi[i])  # per pair and axis; negative: overlapping
+    overlap = (separation < 0).all(dim=-1)
+    return bool(overlap.any()), float(separation.clamp(min=0).norm(dim=-1).min())
+
+
+@pytest.fixture
+def one_thread():
+    """Layouts are many tiny tensor operations: a second thread only adds contention."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_reference_placement_matches_the_references_numbers(one_thread) -> None:
+    """The reference's rule over 1,000 scenes gives its layouts' statistics.
+
+    The reference's numbers (a simulation of its placement code, ``random_plant_position_
+    helper.py``, with VG07_6's 48 x 62 cell box): 22 % of scenes have overlapping boxes,
+    90 % a pair closer than 0.5 m, and the median closest gap is 14 cm. Tolerances: 0.05
+    on the shares (over 1,000 scenes a share's standard error is 0.013), 3 cm on the
+    median (its spread over 1,000 scenes is about 1 cm). Over 10,000 seeds vpp gives
+    23.3 %, 90.5 % and 13 cm.
+    """
+    config = SceneConfig(plants=(_box_template((48, 62, 2)),), placement="reference", plant_draw="cycle")
+    stats = [_closest_gaps(layout_boxes(config, seed)) for seed in range(1000)]
+    overlapping = sum(o for o, _ in stats) / len(stats)
+    gaps = torch.tensor([g for _, g in stats])
+    assert overlapping == pytest.approx(0.22, abs=0.05)
+    assert float((gaps < 0.5).float().mean()) == pytest.approx(0.90, abs=0.05)
+    assert float(gaps.median()) == pytest.approx(0.14, abs=0.03)
+    # The default keeps every footprint 0.5 m from every other.
+    spaced = SceneConfig(plants=config.plants)
+    assert min(_closest_gaps(layout_boxes(spaced, seed))[1] for seed in range(50)) >= 0.5 - 1e-9
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_reference_placement_keeps_its_promises_and_merges_overlaps(seed: int) -> None:
+    # A small world, so boxes often overlap.
+    config = _config(world_size=(2.4, 2.4, 1.5), placement="reference")
+    scene = make_scene(config, seed)
+    _check_scene(scene, config)
+    assert torch.equal(scene.collision_boxes, layout_boxes(config, seed))
+
+
+def test_overlapping_plants_keep_both_plants_cells() -> None:
+    config = _config(world_size=(2.4, 2.4, 1.5), placement="reference")
+    overlapping = [s for s in range(8) if _closest_gaps(layout_boxes(config, s))[0]]
+    assert overlapping, "no overlapping layout among the seeds"
+    scene = make_scene(config, overlapping[0])
+    # Every plant's solid cells are solid in the world, ROI cells ROI: nothing is erased.
+    res = RES
+    for p in scene.plants:
+        lo = [round(v / res) for v in p.box_min]
+        window = tuple(slice(a, a + n) for a, n in zip(lo, p.template.shape, strict=True))
+        world, own = scene.ground_truth.labels[window], p.template.grid.labels
+        assert (world >= own).all()
+    _check_scene(scene, config)
+
+
+def test_cycle_draws_the_sources_in_turn() -> None:
+    a = generate_plant(PlantParams.preset("no_fruit"), RES, seed=1)
+    b = generate_plant(PlantParams.preset("one_fruit"), RES, seed=1)
+    scene = make_scene(_config(plants=(a, b), num_plants=4, plant_draw="cycle"), seed=3)
+    assert sorted(p.name for p in scene.plants) == sorted([a.name, b.name] * 2)  # placed largest first
+    reference = _config(plants=(a, b), num_plants=4, plant_draw="cycle", placement="reference")
+    assert [p.name for p in make_scene(reference, seed=3).plants] == [a.name, b.name, a.name, b.name]
+
+
+def test_bad_placement_or_draw_raise() -> None:
+    with pytest.raises(ValueError, match="placement"):
+        SceneConfig(placement="grid")
+    with pytest.raises(ValueError, match="plant_draw"):
+        SceneConfig(plant_draw="each")
+
+
+def test_a_cell_fruit_in_two_plants_counts_once_for_the_later() -> None:
+    # Two 10 x 10 cell plants in a 14 x 14 cell world: every layout overlaps.
+    labels = torch.full((10, 10, 4), int(Label.OCCUPIED), dtype=torch.uint8)
+    labels[2:8, 2:8, 0:2] = int(Label.ROI)  # one fruit of 72 cells
+    plant = PlantTemplate.from_labels("cube", labels, RES)
+    config = SceneConfig(
+        world_size=(0.7, 0.7, 0.3),
+        resolution=RES,
+        num_plants=2,
+        wall_margin=0.0,
+        plants=(plant,),
+        placement="reference",
+    )
+    scene = make_scene(config, seed=1)
+    cells = {f.plant: f.num_cells for f in scene.fruits}
+    assert cells[1] == 72 and 0 < cells[0] < 72  # the later plant keeps its whole fruit
+    assert sum(cells.values()) == scene.ground_truth.count(Label.ROI)

@@ -186,3 +186,116 @@ def test_scan_matches_cpu(device):
         scans.append((scan.depth.cpu(), scan.new_counts.cpu(), belief.labels().cpu()))
     for x, y in zip(*scans, strict=True):
         torch.testing.assert_close(x, y)
+
+
+# -- the reference's reach: rays ending on the plane of the corner rays -------------------
+
+#: The reference's camera (conf/sensor/paper_task.yaml): its corner rays span 80 x 74 deg.
+REFERENCE_CAMERA = PinholeCamera(v_fov_deg=74.0, range_mode="plane")
+
+
+def _frame_volume(cam: PinholeCamera, sub: int = 8) -> float:
+    """The volume a frame's rays sweep, m^3: sum of r^3 / 3 d(solid angle) over the image plane."""
+    ty, tz = math.tan(math.radians(cam.h_fov_deg) / 2), math.tan(math.radians(cam.v_fov_deg) / 2)
+    ny, nz = cam.width * sub, cam.height * sub
+    y = (torch.arange(ny, dtype=torch.float64) + 0.5) / ny * 2 * ty - ty
+    z = (torch.arange(nz, dtype=torch.float64) + 0.5) / nz * 2 * tz - tz
+    zz, yy = torch.meshgrid(z, y, indexing="ij")
+    plane = torch.stack((torch.ones_like(yy), yy, zz), dim=-1)
+    norm = plane.norm(dim=-1)
+    solid_angle = (2 * ty / ny) * (2 * tz / nz) / norm**3
+    return float((cam.reach(plane / norm.unsqueeze(-1)) ** 3 / 3 * solid_angle).sum())
+
+
+def test_plane_reach_of_the_reference_camera():
+    cam = REFERENCE_CAMERA
+    # The reference's corner rays: the axis turned 40 deg about up, then 30 deg about the side.
+    c40, s40, c30, s30 = (f(math.radians(a)) for a in (40, 30) for f in (math.cos, math.sin))
+    reference_corner = torch.tensor([c40 * c30, s40 * c30, s30], dtype=torch.float64)
+    torch.testing.assert_close(cam.corner_directions()[0], reference_corner, atol=2e-4, rtol=0)
+    # 1.99 m straight ahead, 3.0 m along the corner rays.
+    assert cam.plane_distance == pytest.approx(3.0 * c40 * c30, abs=1e-3) and round(cam.plane_distance, 2) == 1.99
+    torch.testing.assert_close(cam.reach(cam.corner_directions()), torch.full((4,), 3.0, dtype=torch.float64))
+    ranges = cam.ray_ranges()
+    assert ranges.shape == (60, 80)
+    # Pixel centres: the four around the axis reach 1.99 m, the corner pixels nearly 3 m.
+    assert ranges[29:31, 39:41].flatten().tolist() == pytest.approx([1.99] * 4, abs=2e-3)
+    assert ranges[[0, 0, -1, -1], [0, -1, 0, -1]].tolist() == pytest.approx([2.98] * 4, abs=1e-2)
+    assert float(ranges.min()) >= cam.plane_distance and float(ranges.max()) < 3.0
+
+
+def test_plane_reach_of_the_paper_camera_and_the_default():
+    # 80 x 60 deg: the corners are 45.5 deg off the axis, the plane 2.10 m ahead.
+    assert PinholeCamera(range_mode="plane").plane_distance == pytest.approx(
+        3.0 / math.sqrt(1 + math.tan(math.radians(40)) ** 2 + math.tan(math.radians(30)) ** 2)
+    )
+    assert PinholeCamera().range_mode == "sphere"
+    assert torch.equal(PinholeCamera().ray_ranges(), torch.full((60, 80), 3.0, dtype=torch.float64))
+    with pytest.raises(ValueError, match="range_mode"):
+        PinholeCamera(range_mode="cube")
+
+
+def test_a_default_frame_sweeps_1_8_times_the_references_volume():
+    default = _frame_volume(PinholeCamera())
+    # A 3 m sphere over the 80 x 60 deg frustum: 9 x its solid angle, 4 asin(sin 40 sin 30).
+    solid_angle = 4 * math.asin(math.sin(math.radians(40)) * math.sin(math.radians(30)))
+    assert default == pytest.approx(9 * solid_angle, rel=1e-3)
+    # The reference's: a pyramid to the plane 1.99 m ahead over its 80 x 74 deg rectangle.
+    reference = _frame_volume(REFERENCE_CAMERA)
+    d = REFERENCE_CAMERA.plane_distance
+    pyramid = d**3 / 3 * 2 * math.tan(math.radians(40)) * 2 * math.tan(math.radians(37))
+    assert reference == pytest.approx(pyramid, rel=1e-3)
+    assert default / reference == pytest.approx(1.77, abs=0.01)
+
+
+#: A world long enough for the 3 m range: 4 x 4 x 3 m at 5 cm.
+FAR = GridGeometry((0.0, 0.0, 0.0), 0.05, (80, 80, 60))
+FAR_POSE = (torch.tensor([[0.2, 2.0, 1.5]]), torch.zeros(1, 3))  # looking along +x
+
+
+def _wall_ahead(distance: float) -> torch.Tensor:
+    """A wall 2 cells thick whose near face lies ``distance`` metres ahead of ``FAR_POSE``."""
+    labels = torch.full((1, *FAR.shape), int(Label.FREE), dtype=torch.uint8)
+    i = round((0.2 + distance) / FAR.resolution)
+    labels[0, i : i + 2] = Label.OCCUPIED
+    return labels
+
+
+@pytest.mark.parametrize("mode", ["ideal", "probabilistic"])
+def test_a_wall_is_seen_only_within_the_plane(mode):
+    def scan(cam: PinholeCamera, distance: float):
+        truth = _wall_ahead(distance)
+        belief = BeliefMap(FAR, batch_size=1, mode=mode)
+        if mode == "ideal":
+            belief.reset(truth)
+        out = DepthCamera(cam).scan(belief, *FAR_POSE, ground_truth=None if mode == "ideal" else truth)
+        return out, belief
+
+    sphere = PinholeCamera(v_fov_deg=74.0)
+    # 1.90 m ahead, inside the plane: both reaches see the whole wall, the same way.
+    near_plane, _ = scan(REFERENCE_CAMERA, 1.90)
+    near_sphere, _ = scan(sphere, 1.90)
+    assert (near_plane.label == Label.OCCUPIED).all()
+    assert torch.equal(near_plane.depth, near_sphere.depth) and torch.equal(near_plane.label, near_sphere.label)
+    # 2.10 m ahead, beyond the plane: the 3 m sphere sees its middle, the plane reach none of it.
+    far_sphere, _ = scan(sphere, 2.10)
+    far_plane, belief = scan(REFERENCE_CAMERA, 2.10)
+    assert (far_sphere.label[0, 25:35, 35:45] == Label.OCCUPIED).all()
+    assert (far_plane.label == 0).all() and (far_plane.depth == 0).all()
+    # Nothing beyond the plane became known (free cells stop at the plane, within one cell).
+    known = torch.nonzero(belief.labels().reshape(FAR.shape) != Label.UNKNOWN)
+    assert float(FAR.cell_to_world(known)[:, 0].max()) - 0.2 <= REFERENCE_CAMERA.plane_distance + FAR.resolution
+
+
+def test_plane_scan_matches_cpu(device):
+    """Per-ray ranges on ``device`` give the CPU's scan (on the CPU: the same run twice)."""
+    truth = _wall_ahead(1.95)  # between the plane (1.99 m ahead) and the wall: some rays end short of it
+    truth[0, :, :, :10] = Label.ROI  # and a floor of fruit
+    scans = []
+    for on in ("cpu", device):
+        belief = BeliefMap(FAR, batch_size=1, device=on)
+        belief.reset(truth)
+        scan = DepthCamera(REFERENCE_CAMERA).scan(belief, FAR_POSE[0].to(on), FAR_POSE[1].to(on))
+        scans.append((scan.depth.cpu(), scan.new_counts.cpu(), belief.labels().cpu()))
+    for x, y in zip(*scans, strict=True):
+        torch.testing.assert_close(x, y)

@@ -1,18 +1,32 @@
 """Scene assembly: plants placed at random on the ground of a voxel world -> ground truth.
 
 :func:`make_scene` draws ``num_plants`` plants from the configured sources (preset names,
-:class:`~vpp.scene.plants.PlantParams` or ready :class:`~vpp.scene.templates.PlantTemplate`
-objects, with weights), transforms each at random as the reference does (swap x/y, flip
-x, flip y; optionally a yaw rotation), and places them by random sequential placement:
-each plant goes to a uniformly drawn position among all cell positions that keep it
-``wall_margin`` from the walls and ``min_spacing`` from every plant placed before (the
-distance between the two boxes' footprints, so corner to corner for diagonal
-neighbours). A layout that jams is started again, at most ``max_attempts`` times; a
-config that never fits raises :class:`ValueError` naming its values.
+:class:`~vpp.scene.plants.PlantParams`, ready :class:`~vpp.scene.templates.PlantTemplate`
+objects, or the reference's VG07_6 variants, :mod:`vpp.scene.variants`), at random with
+weights or one of each in turn (``plant_draw``), transforms each at random as the
+reference does (swap x/y, flip x, flip y; optionally a yaw rotation), and places them
+(``placement``):
+
+- ``"spaced"`` (the default), by random sequential placement: each plant goes to a
+  uniformly drawn position among all cell positions that keep it ``wall_margin`` from the
+  walls and ``min_spacing`` from every plant placed before (the distance between the two
+  boxes' footprints, so corner to corner for diagonal neighbours); plants never overlap.
+  A layout that jams is started again, at most ``max_attempts`` times; a config that
+  never fits raises :class:`ValueError` naming its values.
+- ``"reference"``, by the reference implementation's rule (zengxyu/vpp-learning,
+  ``environment/utilities/random_plant_position_helper.py``, ``random_translate_plant``
+  and ``check_interval_in_thresh``): in order, each plant's box goes to a uniformly drawn
+  lower corner that keeps ``wall_margin`` from the walls and lies at least ``min_spacing``
+  from the *lower corners* of the plants placed before (its ``thresh``: 50 cells), so
+  boxes may overlap; where no position is left it takes any (the reference gives up after
+  1,000 draws). Overlapping plants are merged: a cell takes the higher label of the two
+  (the reference pastes each box whole, so a later box's air erases the earlier plant's
+  cells inside it).
 
 Procedural plants come from a cache (:func:`~vpp.scene.plants.cached_plant`): each
 source has ``plant_variants`` seeds, generated on first use, so assembling a scene costs
 only the placement and the stamping (slice assignment into the world tensor).
+:func:`layout_boxes` gives a config's plant boxes for a seed without building the world.
 
 >>> scene = make_scene(SceneConfig(world_size=(3.0, 3.0, 1.0), resolution=0.05, num_plants=2), seed=0)
 >>> len(scene.plants), scene.ground_truth.geometry.shape
@@ -27,15 +41,31 @@ from dataclasses import dataclass, field
 
 import torch
 
+from vpp.scene.fruit_labels import fruit_stats
 from vpp.scene.plants import PlantParams, cached_plant
 from vpp.scene.templates import Fruit, PlantTemplate
+from vpp.scene.variants import find_vg07_6, is_vg07_6_variant, vg07_6_variant
 from vpp.world.grid import GridGeometry, LabelGrid
 from vpp.world.labels import Label
 
-__all__ = ["PlacedPlant", "PlantSource", "Scene", "SceneConfig", "make_scene", "place_plants"]
+__all__ = [
+    "PLACEMENTS",
+    "PLANT_DRAWS",
+    "PlacedPlant",
+    "PlantSource",
+    "Scene",
+    "SceneConfig",
+    "layout_boxes",
+    "make_scene",
+    "place_plants",
+]
 
-#: Where a scene's plants come from: a preset name, procedural parameters, or a template.
+#: Where a scene's plants come from: a preset or VG07_6 variant name, procedural parameters, or a template.
 PlantSource = str | PlantParams | PlantTemplate
+#: How plants are placed: footprints ``min_spacing`` apart, or the reference's rule (see the module docs).
+PLACEMENTS = ("spaced", "reference")
+#: How each plant's source is chosen: at random with ``plant_weights``, or the sources in turn.
+PLANT_DRAWS = ("random", "cycle")
 
 
 @dataclass(frozen=True)
@@ -46,18 +76,34 @@ class SceneConfig:
         world_size: extent of the world along x, y, z; the grid's origin is ``(0, 0, 0)``.
         resolution: cell edge in metres.
         num_plants: plants per scene (the paper studies 2 to 8 in the default world).
-        min_spacing: least distance between two plants' boxes (footprints, in x/y).
+        min_spacing: least distance between two plants, in x/y: between their boxes'
+            footprints (``placement="spaced"``) or between their boxes' lower corners
+            (``"reference"``).
         wall_margin: least distance between a plant's box and the world's side walls.
+        placement: ``"spaced"`` or ``"reference"`` (the reference implementation's rule,
+            boxes may overlap; see the module docs).
         random_flip: mirror each plant in x and in y, each with probability 1/2.
         random_swap: exchange each plant's x and y axes with probability 1/2.
         random_yaw: rotate each plant about z by a uniform angle (re-sampled cells).
-        plants: the plant sources drawn from.
+        plants: the plant sources drawn from: preset names (:data:`~vpp.scene.plants.PRESETS`),
+            the reference's VG07_6 variants (:data:`~vpp.scene.variants.VG07_6_VARIANTS`, made
+            from files the user supplies), ``PlantParams`` or templates.
         plant_weights: relative probability of each source (uniform by default).
+        plant_draw: ``"random"`` (each plant's source drawn with ``plant_weights``) or
+            ``"cycle"`` (plant ``k`` is ``plants[k % len(plants)]``: with four sources and
+            four plants, one of each, as the reference's training scenes).
         plant_variants: seeds per procedural source (``params.seed + 0 .. plant_variants - 1``).
         max_attempts: layouts tried before a config is declared impossible.
+        plant_data: the folder holding ``vg07_6/`` (or VG07_6's files themselves), for the
+            VG07_6 variants; default ``$VPP_DATA``. Resolved to the files' folder when the
+            config is made, so a missing file fails here, naming it.
 
     >>> SceneConfig(num_plants=8).num_plants
     8
+    >>> SceneConfig(plants=["VG07_6"], plant_data="/nowhere")
+    Traceback (most recent call last):
+    ...
+    FileNotFoundError: the reference plant VG07_6 is not in /nowhere/vg07_6: VG07_6.binvox is missing. ...
     """
 
     world_size: tuple[float, float, float] = (4.0, 4.0, 1.5)
@@ -72,6 +118,9 @@ class SceneConfig:
     plant_weights: tuple[float, ...] | None = None
     plant_variants: int = 8
     max_attempts: int = 100
+    placement: str = "spaced"
+    plant_draw: str = "random"
+    plant_data: str | None = None
 
     def __post_init__(self) -> None:
         # Accept lists (from a notebook or a config file) but store tuples.
@@ -90,15 +139,25 @@ class SceneConfig:
             raise ValueError(
                 f"SceneConfig.min_spacing and wall_margin must be >= 0, got {self.min_spacing!r}, {self.wall_margin!r}"
             )
+        if self.placement not in PLACEMENTS or self.plant_draw not in PLANT_DRAWS:
+            raise ValueError(
+                f"SceneConfig.placement must be one of {PLACEMENTS} and plant_draw one of {PLANT_DRAWS}, "
+                f"got {self.placement!r}, {self.plant_draw!r}"
+            )
         if not plants:
             raise ValueError("SceneConfig.plants must name at least one plant source")
         for source in plants:
+            if isinstance(source, str) and is_vg07_6_variant(source):
+                continue
             if isinstance(source, str):
                 PlantParams.preset(source)  # an unknown name fails here, not mid-episode
             elif not isinstance(source, PlantParams | PlantTemplate):
                 raise ValueError(
                     f"SceneConfig.plants entries must be preset names, PlantParams or PlantTemplates, got {source!r}"
                 )
+        if any(isinstance(source, str) and is_vg07_6_variant(source) for source in plants):
+            # A missing file fails when the config is made, not when the first scene is.
+            object.__setattr__(self, "plant_data", str(find_vg07_6(self.plant_data)))
         _check_weights(self.plant_weights, len(plants))
         if self.plant_variants < 1 or self.max_attempts < 1:
             raise ValueError(
@@ -172,6 +231,33 @@ def make_scene(config: SceneConfig, seed: int, templates: Sequence[PlantTemplate
     >>> bool((a.ground_truth.labels == b.ground_truth.labels).all())
     True
     """
+    geometry, placed = _layout(config, seed, templates)
+    return _assemble(geometry, placed, int(seed))
+
+
+def layout_boxes(config: SceneConfig, seed: int, templates: Sequence[PlantTemplate] | None = None) -> torch.Tensor:
+    """The plant boxes ``(P, 2, 3)`` (metres; ``[:, 0]`` min, ``[:, 1]`` max corners) that
+    :func:`make_scene` places for ``config`` and ``seed``, without building the world.
+
+    Cheap enough to study a placement rule over thousands of seeds.
+
+    >>> cfg = SceneConfig(world_size=(3.0, 3.0, 1.0), resolution=0.05, num_plants=2)
+    >>> bool((layout_boxes(cfg, 4) == make_scene(cfg, 4).collision_boxes).all())
+    True
+    """
+    geometry, placed = _layout(config, seed, templates)
+    res = geometry.resolution
+    boxes = []
+    for d, (x0, y0) in placed:
+        w, dp, h = d.template.shape
+        boxes.append([[x0 * res, y0 * res, 0.0], [(x0 + w) * res, (y0 + dp) * res, h * res]])
+    return torch.tensor(boxes, dtype=torch.float64).reshape(-1, 2, 3)
+
+
+def _layout(
+    config: SceneConfig, seed: int, templates: Sequence[PlantTemplate] | None
+) -> tuple[GridGeometry, list[tuple[_Draw, tuple[int, int]]]]:
+    """The world's geometry and the drawn plants with their boxes' lower corners (cells)."""
     sources: tuple[PlantSource, ...] = tuple(templates) if templates is not None else config.plants
     if not sources:
         raise ValueError("make_scene: templates is empty; pass at least one template or None")
@@ -180,11 +266,12 @@ def make_scene(config: SceneConfig, seed: int, templates: Sequence[PlantTemplate
     generator = torch.Generator().manual_seed(int(seed))
     probabilities = torch.tensor(weights if weights is not None else [1.0] * len(sources), dtype=torch.float64)
     draw = _Drawer(config, sources, probabilities, generator)
-
+    if config.placement == "reference":
+        return geometry, _reference_layout(config, geometry, draw)
     for _attempt in range(config.max_attempts):
         placed = _try_layout(config, geometry, draw)
         if placed is not None:
-            return _assemble(geometry, placed, int(seed))
+            return geometry, placed
     raise ValueError(
         f"make_scene: could not place num_plants={config.num_plants} plants in world_size={config.world_size} m "
         f"with min_spacing={config.min_spacing} m and wall_margin={config.wall_margin} m "
@@ -261,9 +348,13 @@ class _Drawer:
         self.generator = generator
         self.footprints: list[tuple[float, float]] = []
 
-    def __call__(self) -> _Draw:
+    def __call__(self, index: int) -> _Draw:
+        """The ``index``-th plant of a layout."""
         g = self.generator
-        k = int(torch.multinomial(self.probabilities, 1, generator=g))
+        if self.config.plant_draw == "cycle":
+            k = index % len(self.sources)
+        else:
+            k = int(torch.multinomial(self.probabilities, 1, generator=g))
         variant = int(torch.randint(self.config.plant_variants, (1,), generator=g))
         bits = torch.randint(2, (3,), generator=g).tolist()
         angle = float(torch.rand((), generator=g, dtype=torch.float64)) * 2 * math.pi
@@ -289,6 +380,8 @@ class _Drawer:
                     f"the scene {resolution} m; load or generate it at the scene's resolution"
                 )
             return source
+        if isinstance(source, str) and is_vg07_6_variant(source):
+            return vg07_6_variant(source, self.config.plant_data, resolution)
         params = PlantParams.preset(source) if isinstance(source, str) else source
         return cached_plant(params, params.seed + variant, resolution)
 
@@ -303,19 +396,9 @@ def _try_layout(
     config: SceneConfig, geometry: GridGeometry, draw: _Drawer
 ) -> list[tuple[_Draw, tuple[int, int]]] | None:
     """One random sequential placement; ``None`` when it jams."""
-    nx, ny, nz = geometry.shape
-    res = geometry.resolution
-    # Margins and spacing in cells; a hair of slack so 0.3 m at 1 cm is 30 cells, not 31.
-    margin = math.ceil(config.wall_margin / res - 1e-6)
-    spacing = max(config.min_spacing / res - 1e-6, 0.0)
-    draws = [draw() for _ in range(config.num_plants)]
-    for d in draws:
-        w, dp, h = d.template.shape
-        if h > nz or w > nx - 2 * margin or dp > ny - 2 * margin:
-            raise ValueError(
-                f"make_scene: plant {d.template.name!r} of size {tuple(round(v, 3) for v in d.template.size)} m "
-                f"does not fit world_size={config.world_size} m with wall_margin={config.wall_margin} m"
-            )
+    nx, ny, _ = geometry.shape
+    margin, spacing = _cells_apart(config, geometry)
+    draws = _draw_fitting(config, geometry, draw)
     # Necessary condition: the footprints grown by spacing/2 are disjoint inside the usable floor.
     need = sum(w * d + (w + d) * spacing + math.pi * spacing**2 / 4 for w, d, _ in (x.template.shape for x in draws))
     if need > (nx - 2 * margin + spacing) * (ny - 2 * margin + spacing):
@@ -343,6 +426,53 @@ def _try_layout(
     return placed
 
 
+def _cells_apart(config: SceneConfig, geometry: GridGeometry) -> tuple[int, float]:
+    """The wall margin and the spacing in cells; a hair of slack so 0.3 m at 1 cm is 30 cells, not 31."""
+    res = geometry.resolution
+    return math.ceil(config.wall_margin / res - 1e-6), max(config.min_spacing / res - 1e-6, 0.0)
+
+
+def _draw_fitting(config: SceneConfig, geometry: GridGeometry, draw: _Drawer) -> list[_Draw]:
+    """A layout's plants, drawn; raises if one cannot fit the world within the wall margin."""
+    nx, ny, nz = geometry.shape
+    margin, _ = _cells_apart(config, geometry)
+    draws = [draw(i) for i in range(config.num_plants)]
+    for d in draws:
+        w, dp, h = d.template.shape
+        if h > nz or w > nx - 2 * margin or dp > ny - 2 * margin:
+            raise ValueError(
+                f"make_scene: plant {d.template.name!r} of size {tuple(round(v, 3) for v in d.template.size)} m "
+                f"does not fit world_size={config.world_size} m with wall_margin={config.wall_margin} m"
+            )
+    return draws
+
+
+def _reference_layout(
+    config: SceneConfig, geometry: GridGeometry, draw: _Drawer
+) -> list[tuple[_Draw, tuple[int, int]]]:
+    """The reference's placement: lower corners ``min_spacing`` apart, in order; never jams.
+
+    The reference redraws a uniform position until it passes (``random_translate_plant``),
+    which is a uniform draw among the positions that pass; where none does, its last draw,
+    uniform among all positions, stands.
+    """
+    nx, ny, _ = geometry.shape
+    margin, spacing = _cells_apart(config, geometry)
+    placed: list[tuple[_Draw, tuple[int, int]]] = []
+    for d in _draw_fitting(config, geometry, draw):
+        w, dp, _ = d.template.shape
+        xs = torch.arange(margin, nx - margin - w + 1)
+        ys = torch.arange(margin, ny - margin - dp + 1)
+        valid = torch.ones(len(xs), len(ys), dtype=torch.bool)
+        for _, (ox, oy) in placed:
+            gap2 = ((xs - ox) ** 2).to(torch.float64)[:, None] + ((ys - oy) ** 2).to(torch.float64)[None, :]
+            valid &= gap2 >= spacing**2
+        choices = torch.nonzero(valid) if bool(valid.any()) else torch.nonzero(torch.ones_like(valid))
+        i, j = choices[int(torch.randint(len(choices), (1,), generator=draw.generator))].tolist()
+        placed.append((d, (int(xs[i]), int(ys[j]))))
+    return placed
+
+
 def _assemble(geometry: GridGeometry, placed: list[tuple[_Draw, tuple[int, int]]], seed: int) -> Scene:
     """Stamp the placed plants into a free world and collect plants and fruits in world metres."""
     labels = torch.full(geometry.shape, int(Label.FREE), dtype=torch.uint8)
@@ -352,8 +482,13 @@ def _assemble(geometry: GridGeometry, placed: list[tuple[_Draw, tuple[int, int]]
     for index, (d, (x0, y0)) in enumerate(placed):
         t = d.template
         w, dp, h = t.shape
-        # Boxes never overlap, so whole blocks can be assigned (their free cells are free anyway).
-        labels[x0 : x0 + w, y0 : y0 + dp, 0:h] = t.grid.labels
+        window = (slice(x0, x0 + w), slice(y0, y0 + dp), slice(0, h))
+        if any(_overlap(placed[index], other) is not None for other in placed[:index]):
+            # Overlapping plants merge: the higher label wins (ROI over OCCUPIED over FREE).
+            labels[window] = torch.maximum(labels[window], t.grid.labels)
+        else:
+            # A box overlapping none: whole blocks can be assigned (their free cells are free anyway).
+            labels[window] = t.grid.labels
         box_min = (x0 * res, y0 * res, 0.0)
         box_max = ((x0 + w) * res, (y0 + dp) * res, h * res)
         shift = tuple(b - o for b, o in zip(box_min, t.box_min, strict=True))
@@ -370,7 +505,7 @@ def _assemble(geometry: GridGeometry, placed: list[tuple[_Draw, tuple[int, int]]
                 template=t,
             )
         )
-        for f in t.fruits:
+        for f in _fruits_kept(placed, index):
             fruits.append(
                 Fruit(
                     centre=_shifted(f.centre, shift),
@@ -381,6 +516,42 @@ def _assemble(geometry: GridGeometry, placed: list[tuple[_Draw, tuple[int, int]]
                 )
             )
     return Scene(ground_truth=LabelGrid(labels, geometry), plants=plants, fruits=fruits, seed=seed)
+
+
+def _overlap(
+    a: tuple[_Draw, tuple[int, int]], b: tuple[_Draw, tuple[int, int]]
+) -> tuple[tuple[slice, slice], tuple[slice, slice]] | None:
+    """Where the boxes of two placed plants overlap, as x/y slices of ``a``'s and of ``b``'s
+    template grids; ``None`` where their footprints do not overlap."""
+    (da, (ax, ay)), (db, (bx, by)) = a, b
+    (aw, ad, _), (bw, bd, _) = da.template.shape, db.template.shape
+    lo_x, hi_x = max(ax, bx), min(ax + aw, bx + bw)
+    lo_y, hi_y = max(ay, by), min(ay + ad, by + bd)
+    if lo_x >= hi_x or lo_y >= hi_y:
+        return None
+    in_a = (slice(lo_x - ax, hi_x - ax), slice(lo_y - ay, hi_y - ay))
+    in_b = (slice(lo_x - bx, hi_x - bx), slice(lo_y - by, hi_y - by))
+    return in_a, in_b
+
+
+def _fruits_kept(placed: list[tuple[_Draw, tuple[int, int]]], index: int) -> tuple[Fruit, ...]:
+    """Plant ``index``'s fruits as the merged world holds them (template frame).
+
+    A cell that is fruit in two overlapping plants belongs to the later one, so every ROI
+    cell of the world is counted in exactly one fruit; a fruit left with no cell is dropped.
+    """
+    t = placed[index][0].template
+    pairs = [(other[0].template, _overlap(placed[index], other)) for other in placed[index + 1 :]]
+    later = [(other, where) for other, where in pairs if where is not None and other.fruits]
+    if not t.fruits or not later:
+        return t.fruits  # nothing overlaps it (the "spaced" placement's every plant)
+    claimed = torch.zeros(t.shape, dtype=torch.bool)
+    for other, ((ax, ay), (bx, by)) in later:
+        depth = min(t.shape[2], other.shape[2])
+        claimed[ax, ay, :depth] |= other.fruit_index[bx, by, :depth] > 0
+    if not bool((claimed & (t.fruit_index > 0)).any()):
+        return t.fruits
+    return tuple(fruit_stats(torch.where(claimed, 0, t.fruit_index), t.grid.geometry, len(t.fruits)))
 
 
 def _shifted(point: tuple[float, float, float], shift: tuple[float, ...]) -> tuple[float, float, float]:

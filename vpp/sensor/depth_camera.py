@@ -62,12 +62,22 @@ class DepthCamera:
         self.camera = camera or PinholeCamera()
         self.depth_noise_std = float(depth_noise_std)
         self._cos_cache: dict[torch.device, torch.Tensor] = {}
+        self._range_cache: dict[torch.device, torch.Tensor] = {}
 
     def _axis_cosines(self, device: torch.device) -> torch.Tensor:
         """``(H * W,)`` cosine between each ray and the optical axis (distance -> depth)."""
         if device not in self._cos_cache:
             self._cos_cache[device] = self.camera.ray_directions(device, torch.float64)[..., 0].reshape(-1)
         return self._cos_cache[device]
+
+    def _max_range(self, device: torch.device) -> float | torch.Tensor:
+        """Where the rays end: the camera's one range, or ``(1, H * W)`` per-ray ranges for
+        ``range_mode="plane"`` (the kernels take either; a number keeps the default path as it was)."""
+        if self.camera.range_mode == "sphere":
+            return self.camera.max_range
+        if device not in self._range_cache:
+            self._range_cache[device] = self.camera.ray_ranges(device).reshape(1, -1)
+        return self._range_cache[device]
 
     def scan(
         self,
@@ -95,7 +105,7 @@ class DepthCamera:
         device = belief.device
         position = position.to(device)
         dirs = world_rays(self.camera, rotation_from_ypr(ypr.to(device=device, dtype=torch.float64)))
-        max_range = self.camera.max_range
+        max_range = self._max_range(device)
         if belief.mode == "ideal":
             if ground_truth is not None:
                 raise ValueError("an ideal belief already holds the ground truth; do not pass it to scan()")
@@ -136,11 +146,11 @@ def _endpoints(
     directions: torch.Tensor,
     distance: torch.Tensor,
     is_roi: torch.Tensor,
-    max_range: float,
+    max_range: float | torch.Tensor,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Segment lengths ``(B, R)`` and the measured points' cells: env, flat index, is-ROI."""
     hit = torch.isfinite(distance) & (distance <= max_range)
-    length = torch.where(hit, distance, torch.full_like(distance, max_range))
+    length = torch.where(hit, distance, torch.as_tensor(max_range, dtype=distance.dtype, device=distance.device))
     geo = belief.geometry
     env, ray = torch.nonzero(hit, as_tuple=True)
     points = origins.to(torch.float64)[env] + distance[env, ray].unsqueeze(-1) * directions.to(torch.float64)[env, ray]
@@ -155,14 +165,15 @@ def integrate_points(
     directions: torch.Tensor,
     distance: torch.Tensor,
     is_roi: torch.Tensor,
-    max_range: float,
+    max_range: float | torch.Tensor,
 ) -> torch.Tensor:
     """Insert measured points into a ``probabilistic`` belief, as OctoMap inserts a cloud.
 
     Ray ``r`` of environment ``b`` measured a point at ``origins[b] + distance[b, r] *
     directions[b, r]`` (``inf``: no return). The cells between the origin and the point
     are passed (miss); the point's cell is hit, as ROI where ``is_roi``. Rays with no
-    return, or beyond ``max_range``, are passed up to ``max_range`` with no hit. Each
+    return, or beyond ``max_range`` (metres: one number, or per ray, broadcast to
+    ``(B, R)``), are passed up to ``max_range`` with no hit. Each
     cell is updated once per scan, a hit winning over a pass.
 
     The passes run in the traversal kernel (:func:`~vpp.sensor.kernels.apply_misses`),
@@ -189,7 +200,7 @@ def integrate_points_reference(
     directions: torch.Tensor,
     distance: torch.Tensor,
     is_roi: torch.Tensor,
-    max_range: float,
+    max_range: float | torch.Tensor,
 ) -> torch.Tensor:
     """:func:`integrate_points` in plain torch: the reference traversal, then one update."""
     length, env, flat, roi = _endpoints(belief, origins, directions, distance, is_roi, max_range)
