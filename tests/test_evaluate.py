@@ -14,6 +14,7 @@ from omegaconf import OmegaConf
 import vpp
 from vpp.agents.baselines import make_policy
 from vpp.evaluate import run
+from vpp.evaluation.fruits import FRUIT_KEYS
 from vpp.evaluation.runner import run_episodes
 
 TINY = {"world_size": [1.6, 1.6, 1.0], "resolution": 0.04, "num_plants": 2, "min_spacing": 0.1, "wall_margin": 0.05}
@@ -199,7 +200,7 @@ def test_vpp_eval_runs_in_the_robot_arm_env(tmp_path):
     for key in ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys", "sim_time"):
         assert key in random and key in summary["policies"]["rvp"]  # the fruit metrics, per step
     header = (tmp_path / "steps.csv").read_text().splitlines()[0]
-    assert header.endswith("sim_time,fruit_covered_volume,fruit_roi_percentage,fruit_true_roi_keys")
+    assert header.endswith(",".join(("sim_time", *FRUIT_KEYS)))
     for png in ("trajectory.png", "fruits.png"):
         assert (tmp_path / png).stat().st_size > 5_000
     with pytest.raises(ValueError, match="needs a P3D env"):

@@ -36,8 +36,6 @@ from pathlib import Path
 
 import yaml
 
-from vpp.evaluation.fruits import FRUIT_KEYS
-
 __all__ = ["HEADER", "PAPER_COMPARISON", "PAPER_GENERALISATION", "results_page"]
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -234,6 +232,26 @@ def _merged(runs: list[tuple[Path, dict]]) -> dict:
     return {"meta": {**first["meta"], "command": "`, `".join(commands)}, "policies": policies}
 
 
+#: The fruit metrics of the arm table, in its column order (a subset of FRUIT_KEYS).
+ARM_COLUMNS = (
+    "fruit_covered_volume",
+    "fruit_roi_percentage",
+    "fruit_true_roi_keys",
+    "fruit_false_roi_keys",
+    "fruit_volume_accuracy_rvp",
+)
+#: Counts print without decimals.
+_COUNT_COLUMNS = ("fruit_true_roi_keys", "fruit_false_roi_keys")
+
+
+def _arm_cell(figures: dict, key: str) -> str:
+    """Mean ± 95 % CI of one fruit metric; ``-`` for a run made before the metric existed."""
+    if key not in figures:
+        return "-"
+    digits = 0 if key in _COUNT_COLUMNS else 3
+    return f"{figures[key]:.{digits}f} ± {figures[key + '_ci']:.{digits}f}"
+
+
 def _arm(summary: dict) -> list[str]:
     meta = summary["meta"]
     lines = [
@@ -243,14 +261,12 @@ def _arm(summary: dict) -> list[str]:
         f"{meta['steps']} steps), mean ± 95 % CI. The paper reports these as curves only (its Fig. 7b-d): "
         "the learned policy finds more fruit volume sooner than the sampling planner.",
         "",
-        "| policy | covered fruit volume | fruits found (0.20 m) | true ROI cells | simulated time (s) | collisions |",
-        "|---|---|---|---|---|---|",
+        "| policy | covered fruit volume | fruits found (0.20 m) | true ROI cells | false ROI cells "
+        "| volume accuracy (original) | simulated time (s) | collisions |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for label, s in summary["policies"].items():
-        cells = [
-            f"{s[k]:.3f} ± {s[k + '_ci']:.3f}" if k != "fruit_true_roi_keys" else f"{s[k]:.0f} ± {s[k + '_ci']:.0f}"
-            for k in FRUIT_KEYS
-        ]
+        cells = [_arm_cell(s, k) for k in ARM_COLUMNS]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {s['sim_time']:.0f} | {s['collisions']:.0f} |")
     return lines + _masked_note(summary["policies"])
 

@@ -1,26 +1,51 @@
-"""Fruit metrics of the paper's robot-arm experiment: found ROI cells as fruit detections.
+"""Fruit metrics of the paper's robot-arm experiment: the belief's ROI cells as fruit detections.
 
-The found ROI cells are grouped into clusters (connected components, 26-connected by
-default), each cluster taken as its bounding box, and compared with the scene's
-ground-truth fruits:
+After the group's evaluator, ``Evaluator::processDetectedRoisOld`` in ``rvp_evaluation``
+(``src/evaluator.cpp``), which reads every ROI cell of the planner's map, true or not:
 
-- :func:`covered_volume`: the share of the ground-truth fruit volume (their boxes) that
-  lies inside some cluster box;
-- :func:`match_fruits`: ground-truth fruits matched to clusters whose centre is within
-  ``max_distance`` (0.20 m), greedily, closest pair first; the ROI percentage is the
-  matched share of the fruits, and each match has a volume accuracy (the smaller box
-  volume over the larger, 1 when they agree);
-- :func:`roi_keys`: found ROI cells that are (true) or are not (false) ROI in the truth.
+- :func:`belief_roi_cells`: the cells the belief labels ROI (``RoiOcTree::computeRoiKeys``
+  in ``octomap_vpp``), false detections included;
+- :func:`roi_clusters`: their connected components, 18-connected, components under 10
+  cells dropped (``RoiOcTree::computeClusters`` in ``octomap_vpp``,
+  ``include/octomap_vpp/RoiOcTree.h``), each with its centre (the mean of its cell
+  centres) and bounding box;
+- :func:`covered_volume`: the share of the ground-truth fruit boxes' volume that lies
+  inside some cluster box (the evaluator's "Covered ROI volume");
+- :func:`match_fruits`: fruits matched to clusters within ``max_distance`` (0.20 m),
+  greedily, closest pair first (``Evaluator::computePairsAndDistances``); the ROI
+  percentage is the matched share of the fruits; each match has two volume accuracies,
+  the evaluator's ``1 - |detected - true| / true`` and vpp's smaller box volume over the
+  larger (1 when they agree, never negative);
+- :func:`roi_keys`: the ROI cells that are (true) or are not (false) ROI in the truth.
+
+Where vpp differs from the evaluator:
+
+- *ROI cell*: the belief's label (occupied and ROI log-odds above 0); the evaluator's
+  ``RoiOcTree::isNodeROI`` reads the ROI log-odds alone, so a cell since passed as free
+  stays ROI there.
+- *True ROI cell*: a cell the ground truth labels ROI; the evaluator counts any cell
+  inside a fruit's bounding box (its ``gtRoiKeys``).
+- *Boxes*: vpp's cluster and fruit boxes run to the outer cell faces (covered volume,
+  vpp's accuracy); the evaluator's span the cell centres (``getClusterCentersWithVolume``,
+  ``GtOctreeLoader::updateGroundtruth``), one cell less per axis, and
+  ``volume_accuracy_rvp`` uses those spans as it does. For the covered volume the
+  evaluator centres a cluster's box on the mean of its cells and counts the keys inside;
+  vpp keeps the cells' own box and samples the fruit boxes on a 5 mm lattice.
+- *Version*: the evaluator's later ``processDetectedRois`` gives each ROI cell the fruit
+  whose cells hold it, with no clustering; vpp follows the clustering one above.
+- *Ties*: equally distant pairs are matched in a fixed order (the evaluator's heap
+  leaves it open).
 
 >>> import torch
 >>> from vpp.world import GridGeometry
 >>> from vpp.scene.templates import Fruit
 >>> geo = GridGeometry((0, 0, 0), 0.1, (10, 10, 10))
->>> found = torch.tensor([[1, 1, 1], [1, 1, 2], [7, 7, 7]])  # two blobs
->>> clusters = roi_clusters(found, geo)
+>>> plate = torch.cartesian_prod(torch.arange(1, 6), torch.arange(1, 3), torch.tensor([1]))
+>>> speck = torch.tensor([[8, 8, 8]])
+>>> clusters = roi_clusters(torch.cat((plate, speck)), geo)  # the speck is under 10 cells
 >>> [c.num_cells for c in clusters]
-[2, 1]
->>> fruit = Fruit((0.15, 0.15, 0.2), (0.1, 0.1, 0.1), (0.2, 0.2, 0.3), 2)
+[10]
+>>> fruit = Fruit((0.35, 0.25, 0.15), (0.1, 0.1, 0.1), (0.6, 0.4, 0.2), 10)
 >>> match_fruits(clusters, [fruit]).roi_percentage
 1.0
 """
@@ -31,6 +56,7 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -38,14 +64,22 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from vpp.scene.templates import Fruit
+from vpp.world.belief import BeliefMap
 from vpp.world.grid import GridGeometry
 from vpp.world.labels import Label
 
+if TYPE_CHECKING:  # only a type: the metrics themselves need no env
+    from vpp.envs.base import ViewPlanningEnv
+
 __all__ = [
+    "CONNECTIVITY",
     "FRUIT_KEYS",
+    "MIN_CLUSTER_CELLS",
     "FruitMatch",
     "RoiCluster",
+    "belief_roi_cells",
     "covered_volume",
+    "env_fruit_metrics",
     "fruit_metrics",
     "match_fruits",
     "roi_clusters",
@@ -53,13 +87,27 @@ __all__ = [
 ]
 
 #: The fruit metrics the evaluation records per step: ``fruit_`` + a key of
-#: :func:`fruit_metrics` (the arm env's runs).
-FRUIT_KEYS = ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys")
+#: :func:`fruit_metrics` (the arm env's runs). The first three are the older columns.
+FRUIT_KEYS = (
+    "fruit_covered_volume",
+    "fruit_roi_percentage",
+    "fruit_true_roi_keys",
+    "fruit_false_roi_keys",
+    "fruit_clusters",
+    "fruit_matched_clusters",
+    "fruit_volume_accuracy",
+    "fruit_volume_accuracy_rvp",
+)
+
+#: ``RoiOcTree::computeClusters``: face and edge neighbours (``nb18Lut``), and its
+#: ``min_cluster_size`` default (a later revision of ``octomap_vpp`` lowers it to 4).
+CONNECTIVITY = 18
+MIN_CLUSTER_CELLS = 10
 
 
 @dataclass(frozen=True)
 class RoiCluster:
-    """One group of connected found ROI cells, in world metres.
+    """One group of connected ROI cells, in world metres.
 
     Attributes:
         centre: mean of its cell centres.
@@ -75,24 +123,59 @@ class RoiCluster:
     @property
     def volume(self) -> float:
         """Volume of the bounding box in cubic metres."""
-        return math.prod(hi - lo for lo, hi in zip(self.box_min, self.box_max, strict=True))
+        return _box_volume(self)
+
+
+def _box_volume(item: RoiCluster | Fruit, shrink: float = 0.0) -> float:
+    """Volume of the box, each edge ``shrink`` shorter (one cell: the cell-centre span)."""
+    return math.prod(max(hi - lo - shrink, 0.0) for lo, hi in zip(item.box_min, item.box_max, strict=True))
+
+
+def belief_roi_cells(belief: BeliefMap, index: int) -> torch.Tensor:
+    """Flat indices ``(K,)`` (ascending) of every cell environment ``index``'s belief labels
+    ROI, true or not: what ``belief.labels()[index] == Label.ROI`` finds, read faster.
+
+    A full label pass decodes both code bytes of every cell: 0.22-0.35 s at the arm's 8 M
+    cells on a 2-core CPU, four times its step, and the runner records every step. ROI
+    needs an ROI log-odds above 0, so one comparison of the ROI bytes picks the few
+    candidates (5 ms) and the belief labels only those (ideal mode: the true label bits).
+
+    >>> from vpp.world import GridGeometry
+    >>> belief = BeliefMap(GridGeometry((0, 0, 0), 0.1, (4, 4, 4)), batch_size=1, mode="probabilistic")
+    >>> env, flat = torch.zeros(3, dtype=torch.long), torch.tensor([5, 9, 6])
+    >>> _ = belief.integrate(env, flat, torch.tensor([True, True, False]), env[:0], flat[:0])
+    >>> belief_roi_cells(belief, 0).tolist()
+    [5, 9]
+    """
+    return belief.roi_cells(index)
 
 
 def _offsets(connectivity: int) -> np.ndarray:
-    """Half of the neighbour offsets (each edge found once) for 6- or 26-connectivity."""
-    every = [o for o in itertools.product((-1, 0, 1), repeat=3) if any(o)]
-    if connectivity == 6:
-        every = [o for o in every if sum(map(abs, o)) == 1]
-    elif connectivity != 26:
-        raise ValueError(f"roi_clusters: connectivity must be 6 or 26, got {connectivity!r}")
+    """Half of the neighbour offsets (each edge found once) for 6-, 18- or 26-connectivity."""
+    if connectivity not in (6, 18, 26):
+        raise ValueError(f"roi_clusters: connectivity must be 6, 18 or 26, got {connectivity!r}")
+    reach = {6: 1, 18: 2, 26: 3}[connectivity]  # how many axes a neighbour may differ in
+    every = [o for o in itertools.product((-1, 0, 1), repeat=3) if 0 < sum(map(abs, o)) <= reach]
     return np.array([o for o in every if o > (0, 0, 0)], dtype=np.int64)
 
 
-def roi_clusters(cells: torch.Tensor, geometry: GridGeometry, connectivity: int = 26) -> list[RoiCluster]:
-    """Connected components of the cells ``(K, 3)`` (integer cell coordinates), largest first.
+def roi_clusters(
+    cells: torch.Tensor,
+    geometry: GridGeometry,
+    connectivity: int = CONNECTIVITY,
+    min_cells: int = MIN_CLUSTER_CELLS,
+) -> list[RoiCluster]:
+    """Connected components of the cells ``(K, 3)`` (integer cell coordinates) with at
+    least ``min_cells`` cells, largest first.
 
-    Works on the list of cells, not the dense grid: a few thousand found cells of a
+    The defaults are ``RoiOcTree::computeClusters``'s: 18-connected, under 10 cells
+    dropped. Works on the list of cells, not the dense grid: a few thousand cells of a
     24-million-cell world cost milliseconds.
+
+    >>> geo = GridGeometry((0, 0, 0), 0.1, (4, 4, 4))
+    >>> pair = torch.tensor([[0, 0, 0], [1, 1, 1]])  # corner to corner
+    >>> len(roi_clusters(pair, geo, min_cells=1)), len(roi_clusters(pair, geo, 26, min_cells=1))
+    (2, 1)
     """
     cells_np = np.unique(np.asarray(cells.cpu(), dtype=np.int64).reshape(-1, 3), axis=0)
     if len(cells_np) == 0:
@@ -111,10 +194,11 @@ def roi_clusters(cells: torch.Tensor, geometry: GridGeometry, connectivity: int 
         cols.append(at[present])
     i, j = np.concatenate(rows), np.concatenate(cols)
     graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(len(keys), len(keys)))
-    count, label = connected_components(graph, directed=False)
+    _, label = connected_components(graph, directed=False)
+    sizes = np.bincount(label)
     origin, res = np.asarray(geometry.origin), geometry.resolution
     clusters = []
-    for k in range(count):
+    for k in np.flatnonzero(sizes >= min_cells):
         member = cells_np[label == k]
         lower, upper = member.min(axis=0), member.max(axis=0) + 1
         clusters.append(
@@ -162,24 +246,38 @@ class FruitMatch:
     Attributes:
         pairs: ``(fruit index, cluster index, centre distance in m)``, in matching order.
         roi_percentage: matched fruits / fruits (0 without fruits).
-        volume_accuracy: per pair, the smaller box volume over the larger.
+        volume_accuracy: per pair, the smaller box volume over the larger (vpp's).
+        volume_accuracy_rvp: per pair, ``1 - |detected - true| / true`` of the cell-centre
+            span volumes (the evaluator's; negative beyond twice the true volume, 0 for a
+            fruit one cell thin).
     """
 
     pairs: tuple[tuple[int, int, float], ...]
     roi_percentage: float
     volume_accuracy: tuple[float, ...]
+    volume_accuracy_rvp: tuple[float, ...] = ()
 
 
-def match_fruits(clusters: Sequence[RoiCluster], fruits: Sequence[Fruit], max_distance: float = 0.2) -> FruitMatch:
+def match_fruits(
+    clusters: Sequence[RoiCluster], fruits: Sequence[Fruit], max_distance: float = 0.2, resolution: float = 0.0
+) -> FruitMatch:
     """Match fruits to clusters within ``max_distance`` of their centres, closest pair first.
 
-    Greedy as the reference: the closest remaining fruit-cluster pair is matched, both
-    leave the pool, and so on; a fruit whose only nearby cluster went to a closer fruit
-    stays unmatched.
+    As ``Evaluator::computePairsAndDistances``: a fruit's centre is the middle of its box
+    (``GtOctreeLoader``'s fruit location), a cluster's the mean of its cells; the closest
+    remaining fruit-cluster pair is matched, both leave the pool, and so on; a fruit whose
+    only nearby cluster went to a closer fruit stays unmatched. ``resolution`` (the grid's)
+    turns the boxes into the evaluator's cell-centre spans for ``volume_accuracy_rvp``.
+
+    >>> fruit = Fruit((0.25, 0.25, 0.25), (0.0, 0.0, 0.0), (0.5, 0.5, 0.5), 8)
+    >>> twice = RoiCluster((0.25, 0.25, 0.3), (0.0, 0.0, 0.0), (0.5, 0.5, 1.0), 16)  # twice as tall
+    >>> match = match_fruits([twice], [fruit])
+    >>> match.volume_accuracy, match.volume_accuracy_rvp
+    ((0.5,), (0.0,))
     """
     if not fruits or not clusters:
-        return FruitMatch((), 0.0, ())
-    f = np.array([fr.centre for fr in fruits], dtype=np.float64)
+        return FruitMatch((), 0.0, (), ())
+    f = np.array([_box_centre(fr) for fr in fruits], dtype=np.float64)
     c = np.array([cl.centre for cl in clusters], dtype=np.float64)
     distance = np.linalg.norm(f[:, None] - c[None], axis=-1)
     order = np.argsort(distance, axis=None, kind="stable")
@@ -193,16 +291,29 @@ def match_fruits(clusters: Sequence[RoiCluster], fruits: Sequence[Fruit], max_di
         used_f.add(i)
         used_c.add(j)
         pairs.append((i, j, float(distance[i, j])))
-    accuracy = []
-    for i, j, _ in pairs:
-        truth = math.prod(hi - lo for lo, hi in zip(fruits[i].box_min, fruits[i].box_max, strict=True))
-        found = clusters[j].volume
-        accuracy.append(min(truth, found) / max(truth, found) if max(truth, found) > 0 else 0.0)
-    return FruitMatch(tuple(pairs), len(pairs) / len(fruits), tuple(accuracy))
+    ours = tuple(_ratio_accuracy(_box_volume(clusters[j]), _box_volume(fruits[i])) for i, j, _ in pairs)
+    rvp = tuple(
+        _rvp_accuracy(_box_volume(clusters[j], resolution), _box_volume(fruits[i], resolution)) for i, j, _ in pairs
+    )
+    return FruitMatch(tuple(pairs), len(pairs) / len(fruits), ours, rvp)
+
+
+def _box_centre(fruit: Fruit) -> tuple[float, ...]:
+    return tuple((lo + hi) / 2 for lo, hi in zip(fruit.box_min, fruit.box_max, strict=True))
+
+
+def _ratio_accuracy(found: float, truth: float) -> float:
+    """vpp's: the smaller volume over the larger."""
+    return min(truth, found) / max(truth, found) if max(truth, found) > 0 else 0.0
+
+
+def _rvp_accuracy(found: float, truth: float) -> float:
+    """The evaluator's ``1 - |ds - gs| / gs``."""
+    return 1.0 - abs(found - truth) / truth if truth > 0 else 0.0
 
 
 def roi_keys(found_roi: torch.Tensor, truth: torch.Tensor) -> tuple[int, int]:
-    """``(true, false)`` counts of found ROI cells (flat indices) that are / are not ROI in
+    """``(true, false)`` counts of ROI cells (flat indices) that are / are not ROI in
     ``truth`` (flat label codes of the grid)."""
     labels = truth.reshape(-1)[found_roi.reshape(-1).to(truth.device)]
     true = int((labels == Label.ROI).sum())
@@ -210,29 +321,58 @@ def roi_keys(found_roi: torch.Tensor, truth: torch.Tensor) -> tuple[int, int]:
 
 
 def fruit_metrics(
-    found_roi: torch.Tensor,
+    roi_cells: torch.Tensor,
     geometry: GridGeometry,
     fruits: Sequence[Fruit],
     truth: torch.Tensor | None = None,
     max_distance: float = 0.2,
+    min_cells: int = MIN_CLUSTER_CELLS,
 ) -> dict[str, float]:
-    """All fruit metrics of one environment from its found ROI cells (flat indices, -1 ignored).
+    """All fruit metrics of one environment from its ROI cells (flat indices, -1 ignored).
 
-    Returns ``covered_volume``, ``roi_percentage``, ``volume_accuracy`` (mean over matches,
-    0 without), ``clusters`` and, with ``truth`` (flat label codes), ``true_roi_keys`` and
-    ``false_roi_keys``. With a P3D env: ``fruit_metrics(env.found_cells("roi")[b],
-    env.geometry, env.episode_scene(b).scene.fruits)``.
+    Returns ``covered_volume``, ``roi_percentage``, ``volume_accuracy`` and
+    ``volume_accuracy_rvp`` (means over the matches, 0 without), ``clusters`` (all,
+    under ``min_cells`` dropped) and ``matched_clusters`` and, with ``truth`` (flat label
+    codes), ``true_roi_keys`` and ``false_roi_keys``. Pass all the belief's ROI cells
+    (:func:`belief_roi_cells`, or :func:`env_fruit_metrics` for an env), not
+    ``found_cells("roi")``: that lists only true ROI cells, so no false detection shows.
     """
-    flat = found_roi.reshape(-1)
+    flat = roi_cells.reshape(-1)
     flat = flat[flat >= 0]
-    clusters = roi_clusters(geometry.unflat_index(flat.cpu()), geometry)
-    match = match_fruits(clusters, fruits, max_distance)
+    clusters = roi_clusters(geometry.unflat_index(flat.cpu()), geometry, min_cells=min_cells)
+    match = match_fruits(clusters, fruits, max_distance, geometry.resolution)
     out = {
         "covered_volume": covered_volume(clusters, fruits),
         "roi_percentage": match.roi_percentage,
-        "volume_accuracy": float(np.mean(match.volume_accuracy)) if match.volume_accuracy else 0.0,
+        "volume_accuracy": _mean(match.volume_accuracy),
+        "volume_accuracy_rvp": _mean(match.volume_accuracy_rvp),
         "clusters": float(len(clusters)),
+        "matched_clusters": float(len(match.pairs)),
     }
     if truth is not None:
         out["true_roi_keys"], out["false_roi_keys"] = (float(v) for v in roi_keys(flat, truth))
     return out
+
+
+def _mean(values: Sequence[float]) -> float:
+    return float(np.mean(values)) if values else 0.0
+
+
+def env_fruit_metrics(
+    env: ViewPlanningEnv, index: int, max_distance: float = 0.2, min_cells: int = MIN_CLUSTER_CELLS
+) -> dict[str, float]:
+    """:func:`fruit_metrics` of environment ``index`` of ``env`` (the base env, under any
+    transforms): every ROI cell of its belief against its scene's fruits and truth, so
+    every key of :data:`FRUIT_KEYS` is there.
+
+    >>> from vpp.envs import P3DEnv
+    >>> from vpp.scene import SceneConfig
+    >>> env = P3DEnv(num_envs=1, scene=SceneConfig(world_size=(1.5, 1.5, 1.0), resolution=0.05, num_plants=1))
+    >>> _ = env.reset()
+    >>> sorted(f"fruit_{key}" for key in env_fruit_metrics(env, 0)) == sorted(FRUIT_KEYS)
+    True
+    """
+    scene = env.scene_of(index)
+    truth = scene.ground_truth.labels.reshape(-1)
+    cells = belief_roi_cells(env.belief, index)
+    return fruit_metrics(cells, env.geometry, scene.fruits, truth, max_distance, min_cells)

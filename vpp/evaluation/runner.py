@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 
 from vpp.envs.base import ViewPlanningEnv
 from vpp.envs.keys import COVERAGE_KEYS, KEYS
-from vpp.evaluation.fruits import FRUIT_KEYS, fruit_metrics
+from vpp.evaluation.fruits import FRUIT_KEYS, env_fruit_metrics
 from vpp.evaluation.metrics import area_under_curve, mean_ci
 
 __all__ = ["run_episodes", "summarise", "write_results"]
@@ -57,9 +57,10 @@ def run_episodes(
 
     The episodes run side by side (one per environment), so ``progress`` shows a bar over
     their steps, with the mean ROI coverage so far. With ``fruits``, the fruit metrics of
-    :func:`~vpp.evaluation.fruits.fruit_metrics` are recorded after every step too
-    (``fruit_covered_volume``, ``fruit_roi_percentage``, ``fruit_true_roi_keys``); an env
-    that reports ``sim_time`` (the arm env) gets it recorded as well.
+    :func:`~vpp.evaluation.fruits.env_fruit_metrics` (every ROI cell of the belief, true
+    or not) are recorded after every step too, one record per key of
+    :data:`~vpp.evaluation.fruits.FRUIT_KEYS`; an env that reports ``sim_time`` (the arm
+    env) gets it recorded as well.
 
     Returns ``(episodes, steps)`` tensors: each coverage key, ``new_free``, ``collision``,
     ``path_length`` (cumulative metres), ``decision_ms`` (per env, per step), and
@@ -72,13 +73,9 @@ def run_episodes(
     base: ViewPlanningEnv = getattr(env, "base_env", env)
 
     def record_fruits() -> None:
-        found = base.found_cells(KEYS.roi)
-        fruit_steps.append(
-            [
-                fruit_metrics(found[b], base.geometry, base.scene_of(b).fruits, _truth_of(base, b))
-                for b in range(found.shape[0])
-            ]
-        )
+        # The belief's ROI cells, false ones too (found_cells lists only true ones): one
+        # comparison of the ROI bytes per env, about 5 ms at the arm's 8 M cells.
+        fruit_steps.append([env_fruit_metrics(base, b) for b in range(base.batch_size[0])])
 
     def advance(_env, td: TensorDictBase) -> None:  # TorchRL calls it after every step but the last
         bar.update(1)
@@ -128,10 +125,6 @@ def run_episodes(
             held = out[key].gather(1, last[:, None]).expand_as(out[key])
             out[key] = torch.where(ended, held, out[key])
     return out
-
-
-def _truth_of(base: ViewPlanningEnv, b: int) -> torch.Tensor:
-    return base.scene_of(b).ground_truth.labels.reshape(-1)
 
 
 def summarise(records: Mapping[str, torch.Tensor]) -> dict[str, float]:

@@ -35,6 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 import torch
 
 from vpp.world.grid import GridGeometry, LabelGrid
@@ -267,6 +268,22 @@ class BeliefMap:
         self._require("ideal")
         return (torch.gather(self.world, 1, flat.clamp(min=0)) >= KNOWN_BIT) & (flat >= 0)
 
+    def roi_cells(self, index: int) -> torch.Tensor:
+        """Flat indices ``(K,)`` (ascending) of every cell environment ``index`` believes ROI:
+        what ``labels()[index] == Label.ROI`` finds, read faster.
+
+        A full label pass decodes every cell (0.22-0.35 s at 8 M cells on 2 CPU cores); an
+        ROI cell needs an ROI log-odds above 0 (``ideal``: the ROI label bits), so one
+        comparison picks the few candidates and only those are labelled.
+        """
+        n = self.geometry.num_cells
+        if self.mode == "ideal":  # the true label sits in the low bits, known or not
+            candidates = _where(self.world[index, :n], lambda row: (row & LABEL_MASK) == int(Label.ROI))
+        else:
+            candidates = _where(self.roi[index, :n], lambda row: row > CODE_ZERO)
+        labels = self.labels_of(torch.full_like(candidates, index), candidates)
+        return candidates[labels == Label.ROI]
+
     def labels_of(self, env: torch.Tensor, flat: torch.Tensor) -> torch.Tensor:
         """Belief labels of the cells ``(env[i], flat[i])`` (any equal shapes; -1: unknown)."""
         safe = flat.clamp(min=0)
@@ -369,6 +386,14 @@ class BeliefMap:
     def _require(self, mode: Mode) -> None:
         if self.mode != mode:
             raise ValueError(f"this operation needs a {mode!r} belief, this one is {self.mode!r}")
+
+
+def _where(row: torch.Tensor, test) -> torch.Tensor:
+    """Indices ``(K,)`` of a 1-D ``row`` where ``test`` holds. On the CPU through numpy:
+    its comparison and ``flatnonzero`` take 5 ms at 8 M cells, torch's 25 and 45."""
+    if row.device.type == "cpu":
+        return torch.from_numpy(np.flatnonzero(test(row.numpy())))
+    return torch.nonzero(test(row)).squeeze(-1)
 
 
 def _updated(code: torch.Tensor, delta: int) -> torch.Tensor:

@@ -12,7 +12,7 @@ import torch
 
 import vpp
 from vpp.agents.baselines import make_policy
-from vpp.evaluation.fruits import fruit_metrics
+from vpp.evaluation.fruits import env_fruit_metrics
 
 SMOKE = os.environ.get("VPP_TUTORIAL_SMOKE") == "1"  # the test suite: a coarse world, few steps
 arm = {"resolution": 0.02, "image": [32, 24]} if SMOKE else {}  # default: 1 cm, 64 x 48 pixels
@@ -28,7 +28,7 @@ for name in ("rvp", "random"):  # the ROI-aware sampling planner, then uniform r
     torch.manual_seed(0)
     td = env.rollout(steps, policy=policy, break_when_any_done=True)
     last = td[0, -1]["next"]
-    fruits = fruit_metrics(base.found_cells("roi")[0], base.geometry, base.scene.fruits)
+    fruits = env_fruit_metrics(base, 0)
     refused = int(td["next", "collision"].sum())
     print(
         f"{name:7s} {td.shape[1]} steps in {float(last['sim_time']):.1f} simulated s ({refused} refused): "
