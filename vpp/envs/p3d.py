@@ -93,7 +93,10 @@ class P3DEnv(ViewPlanningEnvBase):
         self.fixed_scene = bool(fixed_scene)
         self.scene_seed = scene_seed
         self.workspace_margin = float(workspace_margin)
-        observability = observability or ObservabilityConfig(max_range=self.camera.camera.max_range)
+        # The mask's workspace is the one this env lets the camera move in.
+        observability = observability or ObservabilityConfig(
+            margin=self.workspace_margin, max_range=self.camera.camera.max_range
+        )
         # Which scenes: fixed at construction, never moved by set_seed.
         first_scene = int(scene_seed) if scene_seed is not None else (0 if seed is None else int(seed))
         self.sampler = SceneSampler(

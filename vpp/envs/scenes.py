@@ -7,8 +7,8 @@ same variety over a long run at a fraction of the cost). Each drawn scene comes 
 :class:`EpisodeScene`: the true labels, the plant collision boxes and the coverage
 targets, of all cells and of the observable ones.
 
-The observable cells (:func:`vpp.sensor.observability.observable_cells`) take about 2 s
-for the default world, far more than building the scene itself (10 to 200 ms), so the
+The observable cells (:func:`vpp.sensor.observability.observable_cells`) take 0.3-0.5 s
+for the default world (``benchmarks/observability.py``), more than building the scene itself (10 to 200 ms), so the
 sampler keeps them for the last ``cache_size`` scene seeds as compact index lists, not as
 grids; a scene drawn again costs only its rebuild.
 
