@@ -19,16 +19,16 @@ plants: null            # a list, e.g. [2,4,6,8]: the generalisation study (one 
 baselines:              # options of the learning-free policies
   greedy_gain:
     rays: 16            # rays across (x 3/4 down) of the lookahead view
-    roi_weight: 4.0     # weight of unknown cells next to known ROI
-  rvp:                  # the ROI-aware sampling planner (vpp.agents.RoiSamplingPlanner)
-    roi_candidates: 24  # views sampled per plan at ROI frontiers ...
-    frontier_candidates: 16  # ... at general frontiers (found solid cells next to unknown)
-    random_candidates: 8     # ... anywhere in the workspace
-    view_distance: [0.3, 0.9]   # metres from a view to its target
-    elevation_deg: [-20.0, 50.0]
-    cost_weight: 0.02   # utility lost per step of the walk (gains scaled to 1 per plan)
-    rays: 16
-    roi_weight: 4.0
+    cost_weight: 0.0    # utility lost per metre moved (rvp's 0.2 would tip every choice to a turn)
+  rvp:                  # the ROI viewpoint planner (vpp.agents.RoiSamplingPlanner), the original's numbers
+    roi_candidates: 100       # ROI views per plan, around free cells at the seen edge of a fruit
+    frontier_candidates: 100  # exploration views per plan, along the normal of free cells between unknown and occupied
+    random_candidates: 0      # random views added to the exploration pool (the original has none)
+    view_distance: [0.3, 0.5] # metres from a view to its target (the original's sensor range)
+    roi_threshold: 0.2  # ROI views while the best one's utility is above this, exploration views otherwise
+    cost_weight: 0.2    # utility lost per metre from the camera to the view
+    rays: 8             # rays across (x 3/4 down) of the exploration gain
+    roi_radius: 0.3     # metres over which an ROI's weight on unknown cells fades to 0
 
 hydra:
   run:

@@ -8,6 +8,7 @@ from tensordict import TensorDict
 
 import vpp
 from vpp.agents.baselines import BASELINES, GreedyGainPolicy, make_policy
+from vpp.agents.view_gain import lattice_index
 from vpp.world.belief import KNOWN_BIT
 
 TINY = {"world_size": [1.6, 1.6, 1.0], "resolution": 0.04, "num_plants": 2, "min_spacing": 0.1, "wall_margin": 0.05}
@@ -44,23 +45,48 @@ def test_perimeter_visits_all_four_sides():
         assert (towards.sum(-1) > 0).float().mean() > 0.5
 
 
-def test_greedy_gain_picks_the_action_with_the_largest_gain():
+def _beside_a_plant(base) -> tuple[torch.Tensor, torch.Tensor]:
+    """A level pose 0.25 m from plant 0's box with the box on its left, and the left direction."""
+    box = base.scene_of(0).collision_boxes[0]
+    centre, half = box.mean(0), (box[1] - box[0]) / 2
+    for left in ([1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]):
+        n = torch.tensor([*left, 0.0], dtype=torch.float64)
+        position = centre - (half.abs() @ n.abs() + 0.25) * n
+        position[2] = 0.4
+        if bool(base.move_allowed(position[None])[0]):
+            yaw = torch.atan2(n[1], n[0]) - torch.pi / 2  # the camera's left is its +y axis
+            return torch.cat((position, torch.stack((yaw, yaw * 0, yaw * 0)))), n
+    raise AssertionError("no free pose beside plant 0")
+
+
+def test_greedy_gain_picks_the_action_with_the_largest_utility():
     env = vpp.make_env(num_envs=1, scene=TINY, seed=2)
     env.reset()
     base = env.base_env
-    base.pose[:] = torch.tensor([[0.3, 0.8, 0.5, 0.0, 0.0, 0.0]], dtype=torch.float64)  # looking along +x
-    nx, ny, nz = base.geometry.shape
-    world = base.belief.world
-    world |= KNOWN_BIT  # everything known ...
-    cell = torch.arange(nx * ny * nz)
-    x, y = cell // (ny * nz), (cell // nz) % ny
-    region = (y >= 30) & (x >= 10) & (x < 25)  # ... but a block on the camera's left (y > 1.2 m)
-    world[0, : cell.numel()][region] &= 0x7F
+    pose, left = _beside_a_plant(base)
+    base.pose[:] = pose
     policy = GreedyGainPolicy(env, seed=0)
+    geo = base.geometry
+    centres = geo.cell_to_world(geo.unflat_index(torch.arange(geo.num_cells)))
+    in_region = policy.view_gain.region()[0][lattice_index(policy.view_gain.lattice, centres)]
+    world = base.belief.world
+    world |= KNOWN_BIT  # everything known but the plant region on the camera's left
+    world[0, : geo.num_cells][in_region & ((centres - pose[:3]) @ left > 0)] &= 0x7F
     gains = policy.gains()[0]
     names = base.actions.names
     assert gains[names.index("yaw_left")] > gains[names.index("yaw_right")]
-    assert gains[names.index("yaw_left")] > gains[names.index("forward")]
+    assert gains[names.index("yaw_left")] > gains[names.index("pitch_up")]
     assert gains.max() > 0 and gains[names.index("yaw_right")] >= 0
     out = policy(TensorDict({}, batch_size=[1]))
     assert out["action"].item() == int(gains.argmax())
+
+
+def test_greedy_gain_pays_for_the_metres_it_moves():
+    env = vpp.make_env(num_envs=1, scene=TINY, seed=2)
+    env.reset()
+    free, paying = GreedyGainPolicy(env, seed=0), GreedyGainPolicy(env, seed=0, cost_weight=0.2)
+    moves = env.base_env.actions.is_move(torch.arange(10))
+    difference = (free.gains() - paying.gains())[0]
+    allowed = free.gains()[0] > -1
+    assert torch.allclose(difference[moves & allowed], torch.tensor(0.2 * 0.2))
+    assert bool((difference[~moves] == 0).all())

@@ -124,33 +124,49 @@ class PerimeterPolicy(EnvPolicy):
 
 
 class GreedyGainPolicy(EnvPolicy):
-    """One-step lookahead: the action whose next view sees the most unknown cells.
+    """One-step lookahead: the action whose next view has the best ROI utility.
 
-    Each action's next pose is scored by :class:`~vpp.agents.view_gain.ViewGain` (rays
-    subsampled to ``rays`` x ``rays * 3 / 4``, cast through the current *belief*, unknown
-    cells next to known ROI counting ``roi_weight`` times); refused moves score -1.
+    Each action's next pose is scored by :meth:`~vpp.agents.view_gain.ViewGain.roi_view`
+    (the utility of the ``rvp`` planner's ROI views over the camera's rays, subsampled to
+    ``rays`` x ``rays * 3 / 4``, cast through the current *belief*): the unknown cells
+    before the first solid one in the plant region, each weighing 0.5 plus up to 0.5 within
+    0.3 m of a known ROI, over the ray's cell count; minus ``cost_weight`` x the metres
+    moved. Refused moves score -1.
+
+    Args:
+        env: the env (transformed or not).
+        seed: the random tie-break's stream.
+        rays: rays across the lookahead view.
+        cost_weight: utility lost per metre moved. 0 by default: every move is one step
+            (0.2 m), so the planner's 0.2 per metre would only tip each choice to a turn,
+            by 0.04, more than a step's gain usually is.
     """
 
-    def __init__(self, env: EnvBase, seed: int = 0, rays: int = 16, roi_weight: float = 4.0) -> None:
+    def __init__(self, env: EnvBase, seed: int = 0, rays: int = 16, cost_weight: float = 0.0) -> None:
         super().__init__(env, seed)
-        self.view_gain = ViewGain(self.env, rays=rays, roi_weight=roi_weight)
+        self.view_gain = ViewGain(self.env, rays=rays)
+        self.cost_weight = float(cost_weight)
 
     def gains(self) -> torch.Tensor:
-        """``(B, A)`` expected gain of every action from the current poses."""
+        """``(B, A)`` utility of every action from the current poses."""
         env = self.env
         B, A = env.batch_size[0], self.num_actions
         pose = env.pose.repeat_interleave(A, 0)
         action = torch.arange(A, device=env.device).repeat(B)
         candidate = env.actions.apply(pose, action)
         env_of = torch.arange(B, device=env.device).repeat_interleave(A)
-        blocked = env.actions.is_move(action) & ~env.move_allowed(candidate[:, :3], env_of)
-        score = self.view_gain(candidate, env_of)
+        moves = env.actions.is_move(action)
+        blocked = moves & ~env.move_allowed(candidate[:, :3], env_of)
+        score = self.view_gain.roi_view(candidate, env_of) - self.cost_weight * env.actions.move_step * moves.float()
         score = torch.where(blocked, torch.full_like(score, -1.0), score)
         return score.reshape(B, A)
 
     def act(self, tensordict: TensorDictBase) -> torch.Tensor:
+        started = self.started(tensordict)
+        if started:
+            self.view_gain.forget(started)  # a new scene: its plant region is found again
         gains = self.gains()
-        noise = torch.rand(gains.shape, generator=self.generator).to(gains.device) * 1e-3  # random tie-break
+        noise = torch.rand(gains.shape, generator=self.generator).to(gains.device) * 1e-6  # random tie-break
         return (gains + noise).argmax(dim=-1).cpu()
 
 
