@@ -4,7 +4,7 @@
 - ``scene_assembly_s``: one default scene (4 plants, 4 x 4 x 1.5 m at 1 cm, 24 M cells), its
   templates already cached (mean and max over seeds); ``scene_cold_s``: the first scene,
   generating its plants.
-- ``vg07_6_load_s``: loading the reference plant at 1 cm, when ``../shared/data`` has it.
+- ``vg07_6_load_s``: loading the reference plant at 1 cm, when ``$VPP_DATA/vg07_6`` has it.
 
 Run: ``.venv/bin/python benchmarks/scene.py [--repeats N]``
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from pathlib import Path
@@ -22,7 +23,7 @@ import torch
 from vpp.scene import PlantParams, SceneConfig, generate_plant, make_scene
 from vpp.scene.loaders import load_vg07_6
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "vg07_6"
+DATA = Path(os.environ.get("VPP_DATA", "data")) / "vg07_6"  # the folder holding vg07_6/
 
 
 def _timed(fn) -> float:

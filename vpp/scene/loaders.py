@@ -180,7 +180,7 @@ def load_vg07_6(folder: str | os.PathLike[str], resolution: float = 0.01, target
     The files are in the public reference repository github.com/zengxyu/vpp-learning
     (``data/VG07_6.binvox`` and ``VG07_6_fruits.binvox``).
 
-    >>> t = load_vg07_6("../shared/data/vg07_6")  # doctest: +SKIP
+    >>> t = load_vg07_6("data/vg07_6")  # doctest: +SKIP
     """
     folder = Path(folder)
     return load_plant(

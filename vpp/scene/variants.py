@@ -19,7 +19,7 @@ are made here from VG07_6's own files (:func:`~vpp.scene.loaders.load_vg07_6`):
 The files come from the user: :func:`find_vg07_6` looks in a given folder or in
 ``$VPP_DATA`` and names what is missing.
 
->>> vg07_6_variant("VG07_6_one_fruit", "../shared/data", 0.01).num_fruits  # doctest: +SKIP
+>>> vg07_6_variant("VG07_6_one_fruit", "data", 0.01).num_fruits  # doctest: +SKIP
 1
 """
 

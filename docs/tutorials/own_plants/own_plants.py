@@ -73,7 +73,7 @@ assert from_octomap.count(Label.ROI) == from_mesh.count(Label.ROI)  # nothing lo
 
 # --- 4. The reference's real pepper plant, where its files are at hand --------------------
 plants = [from_mesh, from_binvox, from_octomap]
-data = Path(os.environ.get("VPP_DATA", "../shared/data")) / "vg07_6"
+data = Path(os.environ.get("VPP_DATA", "data")) / "vg07_6"
 if (data / "VG07_6.binvox").exists():
     plants.append(load_vg07_6(data, resolution=RESOLUTION))
     print(f"VG07_6:  {plants[-1].shape} cells, {plants[-1].num_fruits} fruits")
