@@ -6,8 +6,16 @@ records it in ``meta.command``) and beside the paper's figures (``docs/paper.md`
 run's coverage plot is copied next to the page. Regenerate after a new evaluation, from
 the repository root:
 
-    python docs/scripts/results_page.py outputs/eval/<run> [--study outputs/eval/<study run>] \\
-        [--training outputs/train/<run>] [--arm outputs/eval/<arm run> ...] [--out docs/results.md]
+    python docs/scripts/results_page.py outputs/eval/<run> [<run on another task> ...] \\
+        [--study outputs/eval/<study run> ...] [--training outputs/train/<run> ...] \\
+        [--arm outputs/eval/<arm run> ...] [--out docs/results.md]
+
+Every table and plot says which task it is on, read from the run's saved Hydra config
+(``.hydra/config.yaml``): the paper's task (``scene=paper_task sensor=paper_task``), the
+default task, or the scene and camera settings of another. Only the paper's task carries
+the paper's figures beside vpp's. The commands shown must be ones a user can run: a path
+inside the project is printed relative to it, and a run whose command names an absolute
+path elsewhere is refused.
 
 A docs script, not part of the vpp package: it reads run directories with vpp's own
 fruit-metric keys and checkpoint reader, and the YAML Hydra saved with PyYAML (no Hydra).
@@ -15,13 +23,16 @@ fruit-metric keys and checkpoint reader, and the YAML Hydra saved with PyYAML (n
 
 >>> import json, tempfile, pathlib
 >>> run = pathlib.Path(tempfile.mkdtemp())
+>>> (run / ".hydra").mkdir()
+>>> _ = (run / ".hydra" / "config.yaml").write_text("{scene: {num_plants: 4}, sensor: {}}")
 >>> summary = {"meta": {"episodes": 2, "steps": 5, "seed": 0, "command": "vpp-eval policy=random"},
 ...            "policies": {"random": {"roi_coverage": 0.2, "roi_coverage_ci": 0.1, "occupied_coverage": 0.3,
 ...                                    "occupied_coverage_ci": 0.1, "roi_auc": 0.1, "collisions": 1.0,
 ...                                    "path_length_m": 3.0, "decision_ms": 0.1}}}
 >>> _ = (run / "summary.json").write_text(json.dumps(summary))
 >>> page = results_page(run, out=run / "site" / "results.md")
->>> "vpp-eval policy=random" in page.read_text() and "| random | 0.200 ± 0.100" in page.read_text()
+>>> text = page.read_text()
+>>> "vpp-eval policy=random" in text and "| random | 0.200 ± 0.100" in text and "### On the default task" in text
 True
 """
 
@@ -36,7 +47,7 @@ from pathlib import Path
 
 import yaml
 
-__all__ = ["HEADER", "PAPER_COMPARISON", "PAPER_GENERALISATION", "results_page"]
+__all__ = ["DEFAULT_TASK", "HEADER", "PAPER_COMPARISON", "PAPER_GENERALISATION", "PAPER_TASK", "results_page"]
 
 ROOT = Path(__file__).resolve().parents[2]
 PAGE = ROOT / "docs" / "results.md"
@@ -85,33 +96,112 @@ def _paper(label: str) -> str:
     return f"{roi:.2f} / {occupied:.2f}"
 
 
-def _comparison(summary: dict) -> list[str]:
+#: The plants of the paper's task (conf/scene/paper_task.yaml), in the reference's order.
+PAPER_PLANTS = ("VG07_6", "VG07_6_more_occ", "VG07_6_no_fruits", "VG07_6_one_fruit")
+PAPER_TASK = "the paper's task"
+DEFAULT_TASK = "the default task"
+#: What each named task is, printed under its heading.
+TASK_NOTES = {
+    PAPER_TASK: (
+        "The reference implementation's task (`scene=paper_task sensor=paper_task`): VG07_6 and three variants "
+        "of it placed by its rule, rays ending on the plane of the corner rays (1.99 m ahead); see "
+        "[the preset](paper.md#the-papers-task-preset)."
+    ),
+    DEFAULT_TASK: (
+        "vpp's default task (`scene=default sensor=default`): four procedural plants with 0.5 m between their "
+        "boxes, rays reaching 3 m along every direction; easier than the paper's (each frame sees about 1.8x "
+        "the volume), so the paper's figures are not printed beside it."
+    ),
+}
+
+
+def _task(run_dir: Path) -> str:
+    """Which task a run was on, from the scene and camera of its saved ``.hydra/config.yaml``:
+    :data:`PAPER_TASK`, :data:`DEFAULT_TASK`, the arm env, or a custom task's settings.
+
+    Raises:
+        ValueError: naming the file, when the run saved no config (the page must say
+            which task each figure is on).
+    """
+    config = run_dir / ".hydra" / "config.yaml"
+    if not config.is_file():
+        raise ValueError(
+            f"results page: {config} does not exist: the page reads which task a run was on from its saved "
+            "config (is this a vpp-eval or vpp-train run directory?)"
+        )
+    saved = _yaml(config)
+    if not isinstance(saved, dict):
+        raise ValueError(f"results page: {config} is not a mapping of config groups")
+    if (saved.get("env") or {}).get("type") == "arm":
+        return "the arm env"
+    scene, camera = saved.get("scene") or {}, (saved.get("sensor") or {}).get("camera") or {}
+    # absent keys are the dataclasses' defaults (SceneConfig, PinholeCamera)
+    plants = [str(p) for p in scene.get("plants", ["default"])]
+    placement, reach = scene.get("placement", "spaced"), camera.get("range_mode", "sphere")
+    if (placement, reach, tuple(plants)) == ("reference", "plane", PAPER_PLANTS):
+        return PAPER_TASK
+    if (placement, reach, plants) == ("spaced", "sphere", ["default"]):
+        return DEFAULT_TASK
+    return f"a custom task (plants {', '.join(plants)}; placement {placement}; camera range {reach})"
+
+
+def _task_heading(task: str) -> list[str]:
+    """A section's heading and what its task is."""
+    lines = [f"### On {task}", ""]
+    return lines + ([TASK_NOTES[task], ""] if task in TASK_NOTES else [])
+
+
+def _portable(command: str, source: Path) -> str:
+    """``command`` with every path inside the project written relative to it, so a user can run it.
+
+    Raises:
+        ValueError: naming the run and the path, when an override names an absolute path
+            outside the project (a path on the machine that ran it).
+    """
+    words, changed = [], False
+    for word in shlex.split(command):
+        key, sep, value = word.partition("=")
+        if sep and value.startswith("/"):
+            path = Path(value)
+            if not path.is_relative_to(ROOT):
+                raise ValueError(
+                    f"results page: the command of {source} names {value}, a path outside the project that a "
+                    "user cannot run: rerun it with a path relative to the project"
+                )
+            word, changed = f"{key}={path.relative_to(ROOT)}", True
+        words.append(word)
+    return shlex.join(words) if changed else command  # unchanged: its own quoting kept
+
+
+def _comparison(summary: dict, task: str, source: Path) -> list[str]:
     meta = summary["meta"]
+    paper = task == PAPER_TASK  # the paper's figures compare only with its own task
     lines = [
-        f"`{meta.get('command', 'vpp-eval')}`",
+        f"`{_portable(meta.get('command', 'vpp-eval'), source)}`",
         "",
         f"{meta['episodes']} episodes of {meta['steps']} steps, seed {meta['seed']}; coverage of observable "
         "cells at the last step, mean ± 95 % CI; ROI AUC is the area under the ROI coverage curve (1 = all "
         "found at once).",
         "",
-        "| policy | ROI coverage | occupied coverage | ROI AUC | collisions | path (m) | decision (ms) "
-        "| paper (ROI / occupied) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| policy | ROI coverage | occupied coverage | ROI AUC | collisions | path (m) | decision (ms) |"
+        + (" paper (ROI / occupied) |" if paper else ""),
+        "|---|---|---|---|---|---|---|" + ("---|" if paper else ""),
     ]
     for label, s in summary["policies"].items():
         lines.append(
             f"| {label} | {s['roi_coverage']:.3f} ± {s['roi_coverage_ci']:.3f} | "
             f"{s['occupied_coverage']:.3f} ± {s['occupied_coverage_ci']:.3f} | {s['roi_auc']:.3f} | "
-            f"{s['collisions']:.1f} | {s['path_length_m']:.1f} | {s['decision_ms']:.1f} | {_paper(label)} |"
+            f"{s['collisions']:.1f} | {s['path_length_m']:.1f} | {s['decision_ms']:.1f} |"
+            + (f" {_paper(label)} |" if paper else "")
         )
     return lines + _masked_note(summary["policies"])
 
 
-def _generalisation(study: dict) -> list[str]:
+def _generalisation(study: dict, task: str, source: Path) -> list[str]:
     meta, table = study["meta"], study["generalisation"]
     counts = [int(n) for n in meta["plants"]]
     lines = [
-        f"`{meta.get('command', 'vpp-eval')}`",
+        f"`{_portable(meta.get('command', 'vpp-eval'), source)}`",
         "",
         f"ROI coverage of observable cells after {meta['steps']} steps, mean ± 95 % CI over "
         f"{meta['episodes']} episodes per plant count (seed {meta['seed']}).",
@@ -124,8 +214,9 @@ def _generalisation(study: dict) -> list[str]:
         lines.append(
             f"| {label} | " + " | ".join(f"{c['roi_coverage']:.3f} ± {c['roi_coverage_ci']:.3f}" for c in cells) + " |"
         )
-    paper = [f"{PAPER_GENERALISATION[n]:.3f}" if n in PAPER_GENERALISATION else "-" for n in counts]
-    lines.append("| paper (learned, eps 0.15) | " + " | ".join(paper) + " |")
+    if task == PAPER_TASK:  # the paper's figures compare only with its own task
+        paper = [f"{PAPER_GENERALISATION[n]:.3f}" if n in PAPER_GENERALISATION else "-" for n in counts]
+        lines.append("| paper (learned, eps 0.15) | " + " | ".join(paper) + " |")
     return lines
 
 
@@ -145,7 +236,7 @@ def _command(run_dir: Path, program: str) -> str:
     items = _yaml(overrides) or []  # an empty file: a run without overrides
     if not isinstance(items, list):
         raise ValueError(f"results page: {overrides} is not a list of overrides (got {type(items).__name__})")
-    return " ".join([program, *(shlex.quote(str(item)) for item in items)])
+    return _portable(shlex.join([program, *(str(item) for item in items)]), run_dir)
 
 
 def _budget(run_dir: Path) -> int | None:
@@ -213,7 +304,7 @@ def _merged(runs: list[tuple[Path, dict]]) -> dict:
     """
     (first_dir, first), *rest = runs
     same = ("episodes", "steps", "seed")
-    policies, commands = dict(first["policies"]), [first["meta"].get("command", "vpp-eval")]
+    policies, commands = dict(first["policies"]), [_portable(first["meta"].get("command", "vpp-eval"), first_dir)]
     source = dict.fromkeys(first["policies"], first_dir)  # label -> the run it came from
     for run_dir, summary in rest:
         if any(summary["meta"].get(k) != first["meta"].get(k) for k in same):
@@ -228,7 +319,7 @@ def _merged(runs: list[tuple[Path, dict]]) -> dict:
                 )
             source[label] = run_dir
         policies.update(summary["policies"])
-        commands.append(summary["meta"].get("command", "vpp-eval"))
+        commands.append(_portable(summary["meta"].get("command", "vpp-eval"), run_dir))
     return {"meta": {**first["meta"], "command": "`, `".join(commands)}, "policies": policies}
 
 
@@ -253,7 +344,7 @@ def _arm_cell(figures: dict, key: str) -> str:
 
 
 def _arm(summary: dict) -> list[str]:
-    meta = summary["meta"]
+    meta = summary["meta"]  # commands already portable (_merged)
     lines = [
         f"`{meta.get('command', 'vpp-eval env=arm')}`",
         "",
@@ -281,59 +372,102 @@ def _copy_plot(source: Path, out: Path, name: str) -> str | None:
     return f"images/results/{name}"
 
 
+def _paths(runs: str | Path | Sequence[str | Path] | None) -> list[Path]:
+    """One run directory or several, as a list (empty for None)."""
+    if runs is None:
+        return []
+    return [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]
+
+
+def _run(run_dir: Path, results: str) -> tuple[Path, str, dict]:
+    """A run directory, its task and its results file's contents."""
+    data = _read(run_dir / results)  # first: a directory that is no run at all is named for its results
+    return run_dir, _task(run_dir), data
+
+
+def _slug(task: str) -> str:
+    """A file-name part for a task's plot: ``paper_task``, ``default_task``, ``custom_task``."""
+    return {PAPER_TASK: "paper_task", DEFAULT_TASK: "default_task"}.get(task, "custom_task")
+
+
 def results_page(
-    comparison: str | Path,
-    study: str | Path | None = None,
-    training: str | Path | None = None,
+    comparison: str | Path | Sequence[str | Path],
+    study: str | Path | Sequence[str | Path] | None = None,
+    training: str | Path | Sequence[str | Path] | None = None,
     out: str | Path = PAGE,
     arm: str | Path | Sequence[str | Path] | None = None,
 ) -> Path:
-    """Write the Results page from a comparison run (and a generalisation study, the
-    training run of the learned policy, and an arm-env run); copies their plots beside it.
+    """Write the Results page from comparison runs (one per task), and generalisation
+    studies, the learned policies' training runs and arm-env runs; copies their plots beside it.
 
-    ``arm`` may be several runs of the same trials (a new checkpoint's run beside the
+    Each comparison, study and training run gets a section headed with its task (read from
+    its saved config); the paper's figures are printed only beside runs on the paper's
+    task. ``arm`` may be several runs of the same trials (a new checkpoint's run beside the
     baselines' earlier one), each with its own policies: their tables are joined; the fruit
     plot is the first run's, and the page names that run and its policies under it.
 
     Raises:
-        ValueError: naming the file, when a run directory lacks its results or a training
-            run's saved config lacks ``train.total_frames``; naming the runs, when arm runs
-            differ in their trials or share a policy label.
+        ValueError: naming the file, when a run directory lacks its results or its saved
+            config, or a training run's config lacks ``train.total_frames``; naming the
+            runs, when arm runs differ in their trials or share a policy label; naming
+            the run and the path, when a command names an absolute path outside the project.
     """
-    comparison, out = Path(comparison), Path(out)
-    summary = _read(comparison / "summary.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = Path(out)
+    comparisons = [_run(c, "summary.json") for c in _paths(comparison)]
+    studies = [_run(s, "generalisation.json") for s in _paths(study)]
+    trainings = [(t, _task(t)) for t in _paths(training)]
     lines = ["# Results", "", HEADER, ""]
-    if training is not None:
-        lines += ["## The learned policy's training run", "", *_training(Path(training)), ""]
-    lines += ["## Policies on the same episodes (the paper's Fig. 6)", "", *_comparison(summary), ""]
-    link = _copy_plot(comparison / "coverage.png", out, "coverage.png")
-    if link:
-        lines += [f"![Coverage against step for every policy, with 95 % bands]({link})", ""]
-    if study is not None:
-        lines += ["## Generalisation to other plant counts (the paper's Table I)", ""]
-        lines += [*_generalisation(_read(Path(study) / "generalisation.json")), ""]
-    if arm is not None:
-        arms = [Path(arm)] if isinstance(arm, str | Path) else [Path(a) for a in arm]
+    if trainings:
+        lines += ["## The learned policies' training runs", ""]
+        for run_dir, task in trainings:
+            lines += [*_task_heading(task)[:2], *_training(run_dir), ""]
+    body = []  # sections are built before anything is written: a refused run leaves no page
+    body += ["## Policies on the same episodes (the paper's Fig. 6)", ""]
+    for run_dir, task, summary in comparisons:
+        body += [*_task_heading(task), *_comparison(summary, task, run_dir), ""]
+        body += [("plot", run_dir / "coverage.png", f"coverage_{_slug(task)}.png", task)]
+    if studies:
+        body += ["## Generalisation to other plant counts (the paper's Table I)", ""]
+        for run_dir, task, table in studies:
+            body += [*_task_heading(task)[:2], *_generalisation(table, task, run_dir), ""]
+    arms = _paths(arm)
+    if arms:
         runs = [(a, _read(a / "summary.json")) for a in arms]
-        lines += ["## The robot-arm experiment (the paper's Fig. 7b-d)", "", *_arm(_merged(runs)), ""]
-        link = _copy_plot(arms[0] / "fruits.png", out, "fruits.png")
-        if link:
-            first = runs[0][1]
-            shown = ", ".join(first["policies"])
-            caption = "Fruit metrics against simulated time, mean over trials with 95 % bands"
-            lines += [f"![{caption}]({link})", ""]
-            if len(arms) > 1:  # the plot is one run's: say which
-                lines += [f"The plot shows the first run only ({shown}: `{first['meta'].get('command')}`).", ""]
+        body += ["## The robot-arm experiment (the paper's Fig. 7b-d)", "", *_arm(_merged(runs)), ""]
+        body += [("fruits", arms[0] / "fruits.png", runs)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for item in body:
+        if isinstance(item, str):
+            lines.append(item)
+        elif item[0] == "plot":
+            _, source, name, task = item
+            link = _copy_plot(source, out, name)
+            if link:
+                lines += [f"![Coverage against step for every policy on {task}, with 95 % bands]({link})", ""]
+        else:
+            _, source, runs = item
+            link = _copy_plot(source, out, "fruits.png")
+            if link:
+                first = runs[0][1]
+                caption = "Fruit metrics against simulated time, mean over trials with 95 % bands"
+                lines += [f"![{caption}]({link})", ""]
+                if len(runs) > 1:  # the plot is one run's: say which
+                    shown = ", ".join(first["policies"])
+                    command = _portable(first["meta"].get("command", "vpp-eval env=arm"), runs[0][0])
+                    lines += [f"The plot shows the first run only ({shown}: `{command}`).", ""]
     out.write_text("\n".join(lines))
     return out
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Write the docs' Results page from vpp-eval run directories.")
-    parser.add_argument("comparison", help="a vpp-eval run directory (summary.json, coverage.png)")
-    parser.add_argument("--study", help="a vpp-eval plants=[...] run directory (generalisation.json)")
-    parser.add_argument("--training", help="the vpp-train run directory of the learned policy (summary.json)")
+    parser.add_argument(
+        "comparison", nargs="+", help="vpp-eval run directories, one per task (summary.json, coverage.png)"
+    )
+    parser.add_argument("--study", nargs="+", help="vpp-eval plants=[...] run directories (generalisation.json)")
+    parser.add_argument(
+        "--training", nargs="+", help="the vpp-train run directories of the learned policies (summary.json)"
+    )
     parser.add_argument(
         "--arm", nargs="+", help="vpp-eval env=arm run directories of the same trials (summary.json, fruits.png)"
     )

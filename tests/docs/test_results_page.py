@@ -51,9 +51,18 @@ def test_a_directory_without_results_is_named_in_the_error(tmp_path):
         results_page(tmp_path, out=tmp_path / "results.md")
 
 
-def _comparison(run: Path) -> Path:
+#: The saved configs of a run on each task (what Hydra writes to .hydra/config.yaml).
+DEFAULT_CONFIG = "scene:\n  num_plants: 4\nsensor:\n  camera:\n    max_range: 3.0\n"
+PAPER_CONFIG = (
+    "scene:\n  placement: reference\n  plant_draw: cycle\n"
+    "  plants: [VG07_6, VG07_6_more_occ, VG07_6_no_fruits, VG07_6_one_fruit]\n"
+    "sensor:\n  camera:\n    range_mode: plane\n"
+)
+
+
+def _comparison(run: Path, config: str = DEFAULT_CONFIG, command: str = "vpp-eval policy=random") -> Path:
     summary = {
-        "meta": {"episodes": 2, "steps": 5, "seed": 0, "command": "vpp-eval policy=random"},
+        "meta": {"episodes": 2, "steps": 5, "seed": 0, "command": command},
         "policies": {
             "random": {
                 "roi_coverage": 0.2,
@@ -67,9 +76,68 @@ def _comparison(run: Path) -> Path:
             }
         },
     }
-    run.mkdir()
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "config.yaml").write_text(config)
     (run / "summary.json").write_text(json.dumps(summary))
     return run
+
+
+def test_each_comparison_is_headed_with_its_task_and_only_the_papers_task_shows_the_papers_figures(tmp_path):
+    paper = _comparison(tmp_path / "paper", PAPER_CONFIG)
+    default = _comparison(tmp_path / "default")
+    text = results_page([paper, default], out=tmp_path / "site" / "results.md").read_text()
+    on_paper, on_default = text.split("### On the paper's task")[1].split("### On the default task")
+    assert "| random | 0.200 ± 0.100" in on_paper and on_paper.rstrip().endswith("| 0.22 / 0.35 |")
+    assert "| random | 0.200 ± 0.100" in on_default and "paper (ROI / occupied)" not in on_default
+
+
+def test_a_custom_task_is_described_by_its_settings(tmp_path):
+    config = "scene:\n  placement: reference\n  plants: [VG07_6]\n"
+    text = results_page(_comparison(tmp_path / "eval", config), out=tmp_path / "r.md").read_text()
+    assert "### On a custom task (plants VG07_6; placement reference; camera range sphere)" in text
+    assert "paper (ROI / occupied)" not in text
+
+
+def test_a_run_without_its_saved_config_is_named_in_the_error(tmp_path):
+    run = _comparison(tmp_path / "eval")
+    (run / ".hydra" / "config.yaml").unlink()
+    with pytest.raises(ValueError, match=re.escape(str(run / ".hydra" / "config.yaml")) + " does not exist"):
+        results_page(run, out=tmp_path / "r.md")
+
+
+def test_commands_show_project_paths_relative_and_refuse_paths_of_another_machine(tmp_path):
+    inside = generator.ROOT / "outputs" / "runs" / "x" / "checkpoints" / "last.pt"
+    run = _comparison(tmp_path / "inside", command=f"vpp-eval policy=learned checkpoint={inside}")
+    text = results_page(run, out=tmp_path / "r.md").read_text()
+    assert "`vpp-eval policy=learned checkpoint=outputs/runs/x/checkpoints/last.pt`" in text
+    elsewhere = _comparison(tmp_path / "elsewhere", command="vpp-eval policy=learned checkpoint=/mnt/runs/last.pt")
+    with pytest.raises(ValueError, match=r"names /mnt/runs/last\.pt, a path outside the project") as error:
+        results_page(elsewhere, out=tmp_path / "r2.md")
+    assert str(elsewhere) in str(error.value) and not (tmp_path / "r2.md").exists()
+
+
+def _study(run: Path, config: str) -> Path:
+    cell = {"roi_coverage": 0.5, "roi_coverage_ci": 0.1}
+    study = {
+        "meta": {"episodes": 2, "steps": 5, "seed": 0, "plants": [2, 4], "command": "vpp-eval plants=[2,4]"},
+        "generalisation": {"random": {"2": cell, "4": cell}},
+    }
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "config.yaml").write_text(config)
+    (run / "generalisation.json").write_text(json.dumps(study))
+    return run
+
+
+def test_the_papers_table_i_row_is_printed_only_beside_a_study_on_its_task(tmp_path):
+    studies = [_study(tmp_path / "paper", PAPER_CONFIG), _study(tmp_path / "default", DEFAULT_CONFIG)]
+    text = results_page(_comparison(tmp_path / "eval"), study=studies, out=tmp_path / "r.md").read_text()
+    table_i = text.split("(the paper's Table I)")[1]
+    on_paper, on_default = table_i.split("### On the paper's task")[1].split("### On the default task")
+    assert (
+        "| random | 0.500 ± 0.100 | 0.500 ± 0.100 |" in on_paper
+        and "| paper (learned, eps 0.15) | 0.745 | 0.726 |" in on_paper
+    )
+    assert "| random | 0.500 ± 0.100" in on_default and "paper (learned" not in on_default
 
 
 def _stopped_training_run(train: Path, config: str) -> Path:
@@ -77,7 +145,7 @@ def _stopped_training_run(train: Path, config: str) -> Path:
     import torch
 
     (train / "checkpoints").mkdir(parents=True)
-    (train / ".hydra").mkdir()
+    (train / ".hydra").mkdir()  # config.yaml: the task and the budget
     (train / ".hydra" / "config.yaml").write_text(config)
     (train / ".hydra" / "overrides.yaml").write_text("- experiment=paper\n- policy=[learned,random]\n")
     torch.save({"frames": 35000, "agent": {"episodes": 116}, "wall_s": 7000.0}, train / "checkpoints" / "last.pt")
