@@ -29,7 +29,7 @@ agent:
   # seed 1000; docs: networks and learning). experiment=paper keeps the reference's false.
   action_mask: true
   # The fast training loop (docs: performance, the training loop; experiment=fast is the
-  # same on the paper's task): bfloat16 forward passes, one update of 256 every 16 frames
+  # same on the paper's episodes): bfloat16 forward passes, one update of 256 every 16 frames
   # (16 sampled transitions per frame: with the scene pool's cheap resets the env makes
   # ~100 frames/s on one core, and this ratio keeps the learner on the other core as fast),
   # with the learning rate and target cadence to match. experiment=paper restores the

@@ -1,6 +1,7 @@
 # @package _global_
-# The paper's task (fresh 4-plant scenes, 300-step episodes, seed 100, 30 x 400 evaluation)
-# with the fast training loop: the env steps in its own process while the learner uses the
+# The paper's training episodes (fresh 4-plant scenes, 300-step episodes, seed 100, 30 x 400
+# evaluation) on the default task, with the fast training loop (add scene=paper_task
+# sensor=paper_task for the paper's task): the env steps in its own process while the learner uses the
 # other core (train.collector=async), the update's forward passes in bfloat16
 # (agent.precision), batches of 256 every 8 frames (the paper's 32 sampled transitions per
 # frame), the replay buffer holding the observation map as uint8 counts, and the action
