@@ -40,6 +40,13 @@ def _cfg(*overrides):
         return compose("evaluate", overrides=["scene=small", "episodes=2", "steps=6", *overrides])
 
 
+def _saved_run(cfg, out: Path) -> dict:
+    """``run`` as ``vpp-eval`` makes it: the composed config saved where Hydra saves it."""
+    (out / ".hydra").mkdir(parents=True, exist_ok=True)
+    (out / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    return run(cfg, out)
+
+
 def test_smoke_evaluation_writes_csv_json_table_and_plots(tmp_path):
     summary = run(_cfg("policy=[random,perimeter,greedy_gain]"), tmp_path)
     assert set(summary["policies"]) == {"random", "perimeter", "greedy_gain"}
@@ -82,7 +89,7 @@ def checkpoint(training_run) -> Path:
 def learned_eval(tmp_path_factory, checkpoint) -> tuple[Path, dict]:
     """vpp-eval of the checkpoint, greedy and epsilon-greedy: its run directory and summary."""
     out = tmp_path_factory.mktemp("eval")
-    return out, run(_cfg("policy=learned", f"checkpoint={checkpoint}", "epsilon=[0,0.15]"), out)
+    return out, _saved_run(_cfg("policy=learned", f"checkpoint={checkpoint}", "epsilon=[0,0.15]"), out)
 
 
 @pytest.fixture(scope="module")
@@ -90,14 +97,14 @@ def masked_eval(tmp_path_factory, checkpoint) -> tuple[Path, dict]:
     """vpp-eval of the checkpoint unmasked and masked, each greedy and epsilon-greedy."""
     out = tmp_path_factory.mktemp("masked")
     both = ("policy=learned", f"checkpoint={checkpoint}", "action_mask=[false,true]", "epsilon=[0,0.15]", "steps=12")
-    return out, run(_cfg(*both), out)
+    return out, _saved_run(_cfg(*both), out)
 
 
 @pytest.fixture(scope="module")
 def study_eval(tmp_path_factory, checkpoint) -> tuple[Path, dict]:
     """The generalisation study: the learned and the random policy on scenes of 1 and 2 plants."""
     out = tmp_path_factory.mktemp("study")
-    return out, run(_cfg("policy=[learned,random]", f"checkpoint={checkpoint}", "plants=[1,2]"), out)
+    return out, _saved_run(_cfg("policy=[learned,random]", f"checkpoint={checkpoint}", "plants=[1,2]"), out)
 
 
 def _results_page():
@@ -185,16 +192,21 @@ def test_the_docs_results_page_reports_these_runs_and_the_commands_that_made_the
     text = page.read_text()
     learned = summary["policies"]["learned (eps 0.15)"]
     assert f"| learned (eps 0.15) | {learned['roi_coverage']:.3f} ± {learned['roi_coverage_ci']:.3f}" in text
-    assert "0.73 / 0.85" in text and "| paper (learned, eps 0.15) | 0.745 |" not in text  # counts 1, 2: no paper
+    # scene=small is no task of the paper's: the page names it and prints no paper figure beside it
+    assert (
+        "### On a custom task (a 1.6 x 1.6 x 1 m world at 0.04 m" in text
+        and "0.73 / 0.85" not in text
+        and "paper (learned" not in text
+    )
     assert "`vpp-eval`" in text and "frames (environment steps): 40" in text
-    assert (tmp_path / "site" / "images" / "results" / "coverage.png").stat().st_size > 5_000
+    assert (tmp_path / "site" / "images" / "results" / "coverage_custom_task.png").stat().st_size > 5_000
     masked_page = results_page(masked_dir, out=tmp_path / "site" / "masked.md").read_text()
     assert "| learned (eps 0.15), masked |" in masked_page and "*masked*: the same network" in masked_page
 
 
 def test_vpp_eval_runs_in_the_robot_arm_env(tmp_path):
     arm = ["env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "episodes=1", "steps=3"]
-    summary = run(_cfg("policy=[random,rvp]", *arm), tmp_path)
+    summary = _saved_run(_cfg("policy=[random,rvp]", *arm), tmp_path)
     random = summary["policies"]["random"]
     assert 0.0 <= random["occupied_coverage"] <= 1.0
     for key in ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys", "sim_time"):

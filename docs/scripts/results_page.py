@@ -8,7 +8,7 @@ the repository root:
 
     python docs/scripts/results_page.py outputs/eval/<run> [<run on another task> ...] \\
         [--study outputs/eval/<study run> ...] [--training outputs/train/<run> ...] \\
-        [--arm outputs/eval/<arm run> ...] [--out docs/results.md]
+        [--arm outputs/eval/<arm run> ...] [--remark "<a note>" ...] [--out docs/results.md]
 
 Every table and plot says which task it is on, read from the run's saved Hydra config
 (``.hydra/config.yaml``): the paper's task (``scene=paper_task sensor=paper_task``), the
@@ -98,6 +98,8 @@ def _paper(label: str) -> str:
 
 #: The plants of the paper's task (conf/scene/paper_task.yaml), in the reference's order.
 PAPER_PLANTS = ("VG07_6", "VG07_6_more_occ", "VG07_6_no_fruits", "VG07_6_one_fruit")
+#: The world of both named tasks (conf/scene/default.yaml): its size (m) and cell size (m).
+DEFAULT_WORLD = ([4.0, 4.0, 1.5], 0.01)
 PAPER_TASK = "the paper's task"
 DEFAULT_TASK = "the default task"
 #: What each named task is, printed under its heading.
@@ -138,11 +140,16 @@ def _task(run_dir: Path) -> str:
     # absent keys are the dataclasses' defaults (SceneConfig, PinholeCamera)
     plants = [str(p) for p in scene.get("plants", ["default"])]
     placement, reach = scene.get("placement", "spaced"), camera.get("range_mode", "sphere")
-    if (placement, reach, tuple(plants)) == ("reference", "plane", PAPER_PLANTS):
+    world = [float(x) for x in scene.get("world_size", DEFAULT_WORLD[0])], float(scene.get("resolution", 0.01))
+    if world == DEFAULT_WORLD and (placement, reach, tuple(plants)) == ("reference", "plane", PAPER_PLANTS):
         return PAPER_TASK
-    if (placement, reach, plants) == ("spaced", "sphere", ["default"]):
+    if world == DEFAULT_WORLD and (placement, reach, plants) == ("spaced", "sphere", ["default"]):
         return DEFAULT_TASK
-    return f"a custom task (plants {', '.join(plants)}; placement {placement}; camera range {reach})"
+    size = " x ".join(f"{x:g}" for x in world[0])
+    return (
+        f"a custom task (a {size} m world at {world[1]:g} m; plants {', '.join(plants)}; placement {placement}; "
+        f"camera range {reach})"
+    )
 
 
 def _task_heading(task: str) -> list[str]:
@@ -396,9 +403,13 @@ def results_page(
     training: str | Path | Sequence[str | Path] | None = None,
     out: str | Path = PAGE,
     arm: str | Path | Sequence[str | Path] | None = None,
+    remarks: Sequence[str] = (),
 ) -> Path:
     """Write the Results page from comparison runs (one per task), and generalisation
     studies, the learned policies' training runs and arm-env runs; copies their plots beside it.
+
+    ``remarks`` are what the runs cannot say about themselves (how loaded the machine was
+    while they ran, say): each is printed in a note under the page's header.
 
     Each comparison, study and training run gets a section headed with its task (read from
     its saved config); the paper's figures are printed only beside runs on the paper's
@@ -417,6 +428,8 @@ def results_page(
     studies = [_run(s, "generalisation.json") for s in _paths(study)]
     trainings = [(t, _task(t)) for t in _paths(training)]
     lines = ["# Results", "", HEADER, ""]
+    for remark in remarks:
+        lines += ['!!! note "About these runs"', "    " + remark, ""]
     if trainings:
         lines += ["## The learned policies' training runs", ""]
         for run_dir, task in trainings:
@@ -472,8 +485,11 @@ def main(argv: list[str] | None = None) -> None:
         "--arm", nargs="+", help="vpp-eval env=arm run directories of the same trials (summary.json, fruits.png)"
     )
     parser.add_argument("--out", default=str(PAGE), help="the page to write (default: docs/results.md)")
+    parser.add_argument(
+        "--remark", action="append", default=[], help="a note under the header (say, how loaded the machine was)"
+    )
     args = parser.parse_args(argv)
-    print(results_page(args.comparison, args.study, args.training, args.out, args.arm))
+    print(results_page(args.comparison, args.study, args.training, args.out, args.arm, args.remark))
 
 
 if __name__ == "__main__":

@@ -52,7 +52,7 @@ def test_a_directory_without_results_is_named_in_the_error(tmp_path):
 
 
 #: The saved configs of a run on each task (what Hydra writes to .hydra/config.yaml).
-DEFAULT_CONFIG = "scene:\n  num_plants: 4\nsensor:\n  camera:\n    max_range: 3.0\n"
+DEFAULT_CONFIG = "scene:\n  world_size: [4.0, 4.0, 1.5]\n  num_plants: 4\nsensor:\n  camera:\n    max_range: 3.0\n"
 PAPER_CONFIG = (
     "scene:\n  placement: reference\n  plant_draw: cycle\n"
     "  plants: [VG07_6, VG07_6_more_occ, VG07_6_no_fruits, VG07_6_one_fruit]\n"
@@ -94,7 +94,7 @@ def test_each_comparison_is_headed_with_its_task_and_only_the_papers_task_shows_
 def test_a_custom_task_is_described_by_its_settings(tmp_path):
     config = "scene:\n  placement: reference\n  plants: [VG07_6]\n"
     text = results_page(_comparison(tmp_path / "eval", config), out=tmp_path / "r.md").read_text()
-    assert "### On a custom task (plants VG07_6; placement reference; camera range sphere)" in text
+    assert "### On a custom task (a 4 x 4 x 1.5 m world at 0.01 m; plants VG07_6; placement reference; camera" in text
     assert "paper (ROI / occupied)" not in text
 
 
@@ -224,6 +224,8 @@ def test_arm_runs_with_the_same_policy_label_are_refused_naming_it_and_both_runs
 
 def test_the_command_line_writes_the_page(tmp_path, capsys):
     out = tmp_path / "site" / "results.md"
-    generator.main([str(_comparison(tmp_path / "eval")), "--out", str(out)])
+    generator.main([str(_comparison(tmp_path / "eval")), "--out", str(out), "--remark", "Two runs shared the cores."])
     assert capsys.readouterr().out.strip() == str(out)
-    assert out.read_text().startswith("# Results\n\n" + generator.HEADER)
+    text = out.read_text()
+    assert text.startswith("# Results\n\n" + generator.HEADER)
+    assert '!!! note "About these runs"\n    Two runs shared the cores.\n' in text
