@@ -12,7 +12,7 @@ steps: 400
 seed: 0
 device: cpu
 progress: true          # a progress bar over each policy's episodes (run side by side)
-checkpoint: null        # policy=learned: a vpp-train checkpoints/last.pt (its run's .hydra/ beside it)
+checkpoint: null        # policy=learned: a vpp-train checkpoints/last.pt (its run's .hydra/ beside it), or pretrained
 epsilon: 0.0            # policy=learned: 0 greedy; the paper evaluated with 0.15; a list gives each
 action_mask: null       # policy=learned: true acts only among actions that change the pose; null: as trained; a list gives each
 plants: null            # a list, e.g. [2,4,6,8]: the generalisation study (one evaluation per count)

@@ -53,3 +53,12 @@ def test_every_config_file_ships_with_vpp_conf():
     configs = {p for p in conf.rglob("*") if p.is_file() and p.suffix != ".py" and "__pycache__" not in p.parts}
     assert configs, "conf/ holds no config file"
     assert not configs - shipped, f"not matched by package-data: {sorted(str(p) for p in configs - shipped)}"
+
+
+def test_every_data_file_of_vpp_ships():
+    # vpp/data holds no Python file (the pretrained policy), so only package-data ships it
+    data = ROOT / "vpp" / "data"
+    files = {p for p in data.rglob("*") if p.is_file()}
+    assert files, "vpp/data holds no file (the pretrained policy ships there)"
+    shipped = {p for pattern in SETUPTOOLS["package-data"]["vpp"] for p in (ROOT / "vpp").glob(pattern)}
+    assert not files - shipped, f"not matched by package-data: {sorted(str(p) for p in files - shipped)}"

@@ -18,8 +18,13 @@ def _commands(text: str) -> list[str]:
     return [block.strip() for block in re.findall(r"```bash\n(.*?)```", text, flags=re.S)]
 
 
+def _quick_start(text: str) -> str:
+    """The README's "Quick start" section (up to the next heading of its level)."""
+    return text.split("\n## Quick start\n", 1)[1].split("\n## ", 1)[0]
+
+
 def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
-    commands = _commands((ROOT / "README.md").read_text())
+    commands = _commands(_quick_start((ROOT / "README.md").read_text()))
     assert len(commands) == 2, commands
     main_job, tests = commands
     assert "pip install" in main_job and "pip install" in tests
@@ -28,6 +33,6 @@ def test_quick_start_is_two_commands_and_ci_runs_the_test_one():
 
 
 def test_the_docs_install_page_gives_the_readmes_two_commands():
-    readme = _commands((ROOT / "README.md").read_text())
+    readme = _commands(_quick_start((ROOT / "README.md").read_text()))
     page = _commands((ROOT / "docs" / "install.md").read_text())
     assert page[:2] == readme, "docs/install.md must open with the README's two commands"

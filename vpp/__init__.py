@@ -6,7 +6,8 @@ modules and the entry points: a module imports only from its own layer and the l
 below it, and nothing below the entry points imports Hydra (the docs' Architecture page,
 ``docs/architecture.md``).
 ``vpp.make_env`` builds the transformed environment and ``vpp.make_arm_env`` the
-robot-arm one; both are imported on first use, so ``import vpp`` stays light. Importing
+robot-arm one, and ``vpp.load_pretrained`` the policy that ships with vpp (:mod:`vpp.pretrained`);
+they are imported on first use, so ``import vpp`` stays light. Importing
 vpp registers the gymnasium adapter as ``"vpp/P3D-v0"`` (:mod:`vpp.gym`).
 """
 
@@ -15,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 __version__ = "0.1.0"
-__all__ = ["make_arm_env", "make_env"]
+__all__ = ["load_pretrained", "make_arm_env", "make_env"]
 
 
 def __getattr__(name: str) -> Any:
@@ -23,6 +24,10 @@ def __getattr__(name: str) -> Any:
         import vpp.make
 
         return getattr(vpp.make, name)
+    if name == "load_pretrained":
+        import vpp.pretrained
+
+        return vpp.pretrained.load_pretrained
     raise AttributeError(f"module 'vpp' has no attribute {name!r}")
 
 

@@ -4,6 +4,7 @@
     vpp-eval policy=[random,perimeter,greedy_gain]            # one comparison, one plot
     vpp-eval policy=learned checkpoint=outputs/train/<run>/checkpoints/last.pt epsilon=0.15
     vpp-eval policy=learned checkpoint=... "epsilon=[0,0.15]"  # greedy and the paper's 0.15
+    vpp-eval policy=[learned,rvp,random] checkpoint=pretrained  # the policy that ships with vpp
     vpp-eval -m policy=random,perimeter                       # one run directory per policy
     vpp-eval policy=[learned,random] checkpoint=... "plants=[2,4,6,8]"  # the generalisation study
 
@@ -43,6 +44,7 @@ from vpp.agents.dqn import epsilon_greedy
 from vpp.envs.keys import KEYS
 from vpp.evaluation.runner import run_episodes, write_results
 from vpp.make import env_from_config, qnet_from_config
+from vpp.pretrained import check_env, is_policy_file, load_pretrained, read_policy, run_spec
 from vpp.transforms import ObservationMap
 from vpp.viz import plot_coverage_curves, plot_fruit_curves, plot_observation_map, plot_trajectory
 
@@ -76,7 +78,10 @@ def resolve_action_mask(checkpoint: str | Path, env, requested: bool | None = No
     has_mask = ACTION_MASK_KEY in env.observation_spec.keys()  # noqa: SIM118 (a spec, not a dict)
     name = type(getattr(env, "base_env", env)).__name__
     if requested is None:
-        trained = bool(_run_config(checkpoint).get("agent", {}).get("action_mask", False))
+        if is_policy_file(checkpoint):
+            trained = bool(read_policy(checkpoint)["action_mask"])
+        else:
+            trained = bool(_run_config(checkpoint).get("agent", {}).get("action_mask", False))
         if trained and not has_mask:
             message = f"{checkpoint} trained with the action mask; {name} has none, so it acts unmasked"
             warnings.warn(message, stacklevel=2)
@@ -89,14 +94,19 @@ def resolve_action_mask(checkpoint: str | Path, env, requested: bool | None = No
 def learned_policy(
     checkpoint: str | Path, env, epsilon: float = 0.0, device: str = "cpu", action_mask: bool | None = None
 ):
-    """The Q-network of a ``vpp-train`` checkpoint as a policy (greedy, or epsilon-greedy).
+    """The Q-network of a ``vpp-train`` checkpoint, or of a policy file (``pretrained``:
+    the one shipped with vpp, :mod:`vpp.pretrained`), as a policy (greedy, or epsilon-greedy).
 
     ``action_mask``: choose only among the actions the env's ``action_mask`` allows (those
     that change the pose); ``None`` keeps what the run trained with (see
-    :func:`resolve_action_mask`).
+    :func:`resolve_action_mask`). A checkpoint whose network reads other inputs or
+    chooses among other actions than ``env``'s fails here, naming what differs.
     """
-    trained = _run_config(checkpoint)
     masked = resolve_action_mask(checkpoint, env, action_mask)
+    if is_policy_file(checkpoint):
+        return load_pretrained(env, checkpoint, epsilon, masked, device)
+    trained = _run_config(checkpoint)
+    check_env(run_spec(trained), env, checkpoint)
     qnet = qnet_from_config(trained.network, env)
     actor = load_actor(checkpoint, qnet, list(qnet.in_keys), int(env.action_spec.space.n), masked, device)
     return actor if epsilon <= 0 else epsilon_greedy(actor, epsilon, masked)
@@ -137,7 +147,9 @@ def _policies(cfg: DictConfig) -> list[str]:
         if name not in known:
             raise ValueError(f"policy: unknown {name!r}; known: {known}")
     if "learned" in names and not cfg.checkpoint:
-        raise ValueError("policy=learned needs checkpoint=<path to a vpp-train checkpoints/last.pt>")
+        raise ValueError(
+            "policy=learned needs checkpoint=<path to a vpp-train checkpoints/last.pt, or pretrained (vpp's own)>"
+        )
     if int(cfg.episodes) < 1 or int(cfg.steps) < 1:
         raise ValueError(f"episodes and steps must be >= 1, got {cfg.episodes}, {cfg.steps}")
     return names

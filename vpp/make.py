@@ -55,6 +55,8 @@ __all__ = [
     "env_from_config",
     "make_arm_env",
     "make_env",
+    "plain_data",
+    "qnet_for_shapes",
     "qnet_from_config",
 ]
 
@@ -243,16 +245,16 @@ def make_arm_env(
     return _transformed(base, reward, max_steps, pose_history, observation_map, visit_map)
 
 
-def _plain_data(value: Any) -> Any:
+def plain_data(value: Any) -> Any:
     """A config (Hydra's ``DictConfig``/``ListConfig`` or plain) as dicts, lists and scalars.
 
     Reading a ``DictConfig`` through its mapping interface resolves interpolations, so
     no OmegaConf import is needed here.
     """
     if isinstance(value, Mapping):
-        return {str(k): _plain_data(v) for k, v in value.items()}
+        return {str(k): plain_data(v) for k, v in value.items()}
     if isinstance(value, Sequence) and not isinstance(value, str | bytes):
-        return [_plain_data(v) for v in value]
+        return [plain_data(v) for v in value]
     return value
 
 
@@ -267,14 +269,14 @@ def env_from_config(cfg: Mapping[str, Any], **overrides: Any) -> TransformedEnv:
     >>> env_from_config(cfg, seed=3).batch_size
     torch.Size([1])
     """
-    kwargs = {**_plain_data(cfg.get("env", {})), **overrides}
+    kwargs = {**plain_data(cfg.get("env", {})), **overrides}
     if kwargs.pop("type", "p3d") == "arm":
         kwargs.pop("scene_pool", None)
-        return make_arm_env(reward=_plain_data(cfg.get("reward")), **kwargs)
+        return make_arm_env(reward=plain_data(cfg.get("reward")), **kwargs)
     return make_env(
-        scene=_plain_data(cfg.get("scene")),
-        sensor=_plain_data(cfg.get("sensor")),
-        reward=_plain_data(cfg.get("reward")),
+        scene=plain_data(cfg.get("scene")),
+        sensor=plain_data(cfg.get("sensor")),
+        reward=plain_data(cfg.get("reward")),
         device=cfg.get("device", "cpu"),
         **kwargs,
     )
@@ -289,7 +291,14 @@ def env_for_worker(cfg: Mapping[str, Any], seed: int) -> TransformedEnv:
 def qnet_from_config(network: Mapping[str, Any], env: EnvBase) -> torch.nn.Module:
     """The Q-network of a ``network`` config group (``modules``, ``head``), shaped for
     ``env``'s inputs (:data:`INPUT_KEYS`) and actions."""
-    network = _plain_data(network)
     shapes = {k: tuple(env.observation_spec[k].shape[env.batch_dims :]) for k in INPUT_KEYS}
+    return qnet_for_shapes(network, shapes, int(env.action_spec.space.n))
+
+
+def qnet_for_shapes(
+    network: Mapping[str, Any], shapes: Mapping[str, Sequence[int]], num_actions: int
+) -> torch.nn.Module:
+    """:func:`qnet_from_config` for given input shapes (per environment) and action count."""
+    network = plain_data(network)
     head = {"head": network["head"]} if network.get("head") is not None else {}
-    return build_qnet(network["modules"], shapes, int(env.action_spec.space.n), **head)
+    return build_qnet(network["modules"], {k: tuple(v) for k, v in shapes.items()}, int(num_actions), **head)

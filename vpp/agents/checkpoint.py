@@ -21,7 +21,7 @@ from torchrl.modules import QValueActor
 
 from vpp.agents.dqn import make_actor
 
-__all__ = ["actor_state", "checkpoint_info", "load_actor", "load_checkpoint", "save_checkpoint"]
+__all__ = ["actor_state", "checkpoint_info", "load_actor", "load_checkpoint", "save_atomic", "save_checkpoint"]
 
 #: Where ``DQNLoss`` keeps the online network's weights in its state dict.
 _ONLINE_PREFIX = "value_network_params."
@@ -36,8 +36,6 @@ def _umask() -> int:
 def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = False, wall_s: float = 0.0) -> Path:
     """Write the agent's state, the frame count, the training wall time so far (seconds,
     over every resumed part) and the RNG states to ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     state = {
         "agent": agent.state_dict(),
         "frames": int(frames),
@@ -46,10 +44,18 @@ def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = Fa
     }
     if save_buffer:
         state["buffer"] = agent.buffer.state_dict()
+    return save_atomic(state, path)
+
+
+def save_atomic(obj: object, path: str | Path) -> Path:
+    """``torch.save(obj, path)`` through a flushed temporary file and ``os.replace``: a
+    kill at any moment leaves the previous file or the new one, never half of one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            torch.save(state, f)
+            torch.save(obj, f)
             f.flush()
             os.fsync(f.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it owner-only; a checkpoint is an ordinary file
