@@ -72,6 +72,7 @@ def test_it_beats_random_on_a_small_seeded_evaluation():
             r"'observation_map' of shape \(20, 18, 36\), this env writes \(16, 18, 36\)",
         ),
         ({"pose_history": 3}, r"'pose_history' of shape \(5, 6\), this env writes \(3, 6\)"),
+        ({"pose_absolute": True}, r"'pose_history' of shape \(5, 6\), this env writes \(5, 8\)"),
         ({"actions": {"roll": True}}, r"among 10 actions, this env has 12"),
     ],
 )
@@ -95,6 +96,25 @@ def test_a_file_that_is_no_policy_file_is_refused_naming_it(tmp_path):
     torch.save({k: v for k, v in read_policy().items() if k != "network"}, partial)
     with pytest.raises(ValueError, match=r"partial\.pt lacks network \(the network config group"):
         load_pretrained(env, partial)
+
+
+def test_a_policy_file_is_read_once_per_version(tmp_path, monkeypatch):
+    """An evaluation asks for the file once per epsilon and mask; it is read from disk once,
+    and again only when the file changes."""
+    path = tmp_path / "policy.pt"
+    torch.save(read_policy(), path)
+    loads = []
+    real_load = torch.load
+    monkeypatch.setattr(torch, "load", lambda *a, **k: loads.append(a[0]) or real_load(*a, **k))
+    env = vpp.make_env(num_envs=1, scene=TINY)
+    for epsilon in (0.0, 0.15):
+        load_pretrained(env, path, epsilon=epsilon)
+    assert len(loads) == 1
+    changed = read_policy(path)
+    changed["frames"] = 1
+    torch.save(changed, path)
+    assert read_policy(path)["frames"] == 1
+    assert len(loads) == 2
 
 
 # ------------------------------------------------- a policy file exported from a training run

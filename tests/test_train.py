@@ -127,6 +127,20 @@ def _stored_transitions(run_dir: Path) -> dict[str, torch.Tensor]:
     return {k: v[: storage["_len"]] for k, v in storage["_storage"].items()}
 
 
+def test_training_with_the_absolute_pose_learns_from_8_entry_frames(tmp_path):
+    """env.pose_absolute=true: the buffer holds (N, 8) frames whose last two entries are the
+    camera's scaled pitch and height, and the run's network reads them."""
+    overrides = ("env.pose_absolute=true", "train.total_frames=60", "eval.steps=4", "train.save_buffer=true")
+    run(_cfg(*overrides), tmp_path)
+    history = _stored_transitions(tmp_path)["pose_history"]
+    assert history.shape[-2:] == (5, 8)
+    newest = history[:, -1, 6:]
+    assert newest.abs().le(1 + 1e-6).all() and newest[:, 1].abs().sum() > 0  # heights, in [-1, 1]
+    weights = torch.load(tmp_path / "checkpoints" / "last.pt", weights_only=False)["agent"]["loss"]
+    t_module_input = next(v for k, v in weights.items() if k.endswith("blocks.t.fc.0.weight"))
+    assert t_module_input.shape == (64, 8)  # the T-module's first layer reads the 8 entries
+
+
 def test_masked_training_acts_only_among_actions_that_change_the_pose(tmp_path):
     overrides = ("train.total_frames=80", "eval.steps=4", "train.save_buffer=true", "env.max_steps=40")
     run(_cfg("agent.action_mask=true", *overrides), tmp_path)

@@ -41,7 +41,7 @@ from vpp.scene.layout import SceneConfig
 from vpp.sensor.camera import PinholeCamera
 from vpp.sensor.depth_camera import DepthCamera
 from vpp.transforms.observation_map import ObservationMap
-from vpp.transforms.pose_history import PoseHistory
+from vpp.transforms.pose_history import AbsolutePose, PoseHistory
 from vpp.transforms.reward import ExplorationReward
 from vpp.transforms.visit_map import VisitMap
 
@@ -129,6 +129,7 @@ def make_env(
     workspace_margin: float = 0.05,
     max_steps: int | None = 300,
     pose_history: int = 5,
+    pose_absolute: bool = False,
     observation_map: Mapping[str, Any] | None = None,
     visit_map: Mapping[str, Any] | None = None,
 ) -> TransformedEnv:
@@ -150,6 +151,9 @@ def make_env(
         workspace_margin: see :class:`~vpp.envs.P3DEnv`.
         max_steps: the episode's time limit (``truncated``); ``None`` for none.
         pose_history: N, pose changes the network sees.
+        pose_absolute: also give every pose-history frame the camera's absolute pitch and
+            height (:class:`~vpp.transforms.AbsolutePose`; ``pose_history`` becomes
+            ``(N, 8)``). The paper's network sees relative moves only.
         observation_map: :class:`~vpp.transforms.ObservationMap` arguments.
         visit_map: :class:`~vpp.transforms.VisitMap` arguments.
 
@@ -171,7 +175,7 @@ def make_env(
         device=device,
         seed=seed,
     )
-    return _transformed(base, reward, max_steps, pose_history, observation_map, visit_map)
+    return _transformed(base, reward, max_steps, pose_history, pose_absolute, observation_map, visit_map)
 
 
 def _transformed(
@@ -179,6 +183,7 @@ def _transformed(
     reward: Mapping[str, Any] | None,
     max_steps: int | None,
     pose_history: int,
+    pose_absolute: bool,
     observation_map: Mapping[str, Any] | None,
     visit_map: Mapping[str, Any] | None,
 ) -> TransformedEnv:
@@ -191,7 +196,7 @@ def _transformed(
         ObservationMap(base.geometry, **_plain(observation_map, "observation_map")),
         # The belief grid (passed by reference) must not reach collectors or buffers.
         ExcludeTransform("belief"),
-        PoseHistory(length=pose_history),
+        PoseHistory(length=pose_history, absolute=_absolute_pose(base) if pose_absolute else None),
         VisitMap(base.geometry, **_plain(visit_map, "visit_map")),
         ExplorationReward(reward_fields["terms"], scale=float(reward_fields.get("scale", 1.0))),
         StepCounter(max_steps=max_steps),
@@ -201,6 +206,12 @@ def _transformed(
     return TransformedEnv(base, transforms)
 
 
+def _absolute_pose(base: EnvBase) -> AbsolutePose:
+    """The scales of ``base``'s absolute pitch and height: its pitch clamp and workspace."""
+    lower, upper = base.workspace
+    return AbsolutePose(pitch_limit=base.actions.pitch_limit, height=(float(lower[2]), float(upper[2])))
+
+
 def make_arm_env(
     num_envs: int = 1,
     seed: int = 0,
@@ -208,6 +219,7 @@ def make_arm_env(
     reward: Mapping[str, Any] | None = None,
     max_steps: int | None = 300,
     pose_history: int = 5,
+    pose_absolute: bool = False,
     observation_map: Mapping[str, Any] | None = None,
     visit_map: Mapping[str, Any] | None = None,
 ) -> TransformedEnv:
@@ -221,6 +233,7 @@ def make_arm_env(
         reward: as :func:`make_env`.
         max_steps: as :func:`make_env`.
         pose_history: as :func:`make_env`.
+        pose_absolute: as :func:`make_env`.
         observation_map: as :func:`make_env`.
         visit_map: as :func:`make_env`.
 
@@ -242,7 +255,7 @@ def make_arm_env(
         except TypeError as error:
             raise ValueError(f"make_arm_env: bad arm config {fields}: {error}") from error
     base = ArmEnv(num_envs=num_envs, config=arm, seed=seed)
-    return _transformed(base, reward, max_steps, pose_history, observation_map, visit_map)
+    return _transformed(base, reward, max_steps, pose_history, pose_absolute, observation_map, visit_map)
 
 
 def plain_data(value: Any) -> Any:

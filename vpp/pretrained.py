@@ -21,6 +21,7 @@ an env of other inputs or actions fails at load, naming what differs.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -81,7 +82,7 @@ def read_policy(path: str | Path | None = None) -> dict[str, Any]:
     if not path.is_file():
         raise ValueError(f"policy file {path} does not exist")
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)  # tensors and plain data only
+        data = _load(path)
     except Exception as error:
         raise ValueError(f"cannot read policy file {path}: {error}") from error
     if not isinstance(data, dict) or data.get("format") != FORMAT:
@@ -93,7 +94,20 @@ def read_policy(path: str | Path | None = None) -> dict[str, Any]:
     missing = [f"{k} ({what})" for k, what in _ENTRIES.items() if k not in data]
     if missing:
         raise ValueError(f"policy file {path} lacks {', '.join(missing)}")
-    return data
+    return dict(data)  # the cached entries stay as read
+
+
+def _load(path: Path) -> Any:
+    """``torch.load(path, weights_only=True)`` (tensors and plain data only), read once per
+    version of the file: an evaluation asks for the same policy file once per epsilon and
+    mask, and would otherwise read it each time."""
+    stat = path.stat()
+    return _load_version(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_version(path: str, mtime_ns: int, size: int) -> Any:
+    return torch.load(path, map_location="cpu", weights_only=True)
 
 
 def is_policy_file(path: str | Path) -> bool:
@@ -101,8 +115,8 @@ def is_policy_file(path: str | Path) -> bool:
     if str(path) == PRETRAINED:
         return True
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # a training checkpoint holds more than weights_only allows
+        data = _load(Path(path))
+    except Exception:  # missing, or a training checkpoint (it holds more than weights_only allows)
         return False
     return isinstance(data, dict) and data.get("format") == FORMAT
 
@@ -113,7 +127,7 @@ def _env_inputs(env: EnvBase) -> dict[str, tuple[int, ...]]:
 
 
 #: The env settings that decide a network's input shapes and action count.
-_SHAPE_SETTINGS = ("observation_map", "pose_history", "actions")
+_SHAPE_SETTINGS = ("observation_map", "pose_history", "pose_absolute", "actions")
 
 
 def run_spec(saved: Mapping[str, Any]) -> dict[str, Any]:

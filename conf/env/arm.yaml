@@ -5,6 +5,7 @@ type: arm
 num_envs: 1
 max_steps: 300          # step budget (truncation); the time budget is arm.time_budget
 pose_history: 5
+pose_absolute: false    # as env=p3d
 arm:
   world_size: [2.4, 2.4, 1.4]
   resolution: 0.01

@@ -13,7 +13,7 @@ from torchrl.envs import Compose, ExcludeTransform, StepCounter, TransformedEnv
 
 from vpp.envs import P3DEnv
 from vpp.scene import SceneConfig
-from vpp.transforms import PoseHistory
+from vpp.transforms import AbsolutePose, PoseHistory
 
 TINY = SceneConfig(world_size=(1.2, 1.2, 0.8), resolution=0.04, num_plants=1, wall_margin=0.1, plant_variants=2)
 
@@ -32,6 +32,55 @@ def test_partial_reset_clears_only_that_env():
     out = env.reset(last)
     assert (out["pose_history"][0] == 0).all()
     torch.testing.assert_close(out["pose_history"][1], last["pose_history"][1])
+
+
+def _absolute_env(batch=2, length=3):
+    base = P3DEnv(num_envs=batch, scene=TINY, seed=4)
+    lower, upper = base.workspace
+    absolute = AbsolutePose(pitch_limit=base.actions.pitch_limit, height=(float(lower[2]), float(upper[2])))
+    return TransformedEnv(base, PoseHistory(length=length, absolute=absolute)), absolute
+
+
+def test_absolute_pose_frames_hold_the_pose_delta_then_scaled_pitch_and_height():
+    env, absolute = _absolute_env()
+    pitch_down, down = (env.base_env.actions.names.index(n) for n in ("pitch_down", "down"))
+    # pitch down past the clamp (60 deg in 15 deg turns), then sink: the history forgets the
+    # pitch turns after 3 steps, the absolute entries keep the pitch at its limit
+    actions = [pitch_down] * 5 + [down] * 4
+    td = env.reset()
+    frames, poses, deltas = [td["pose_history"][:, -1]], [td["pose"]], [td["pose_delta"]]
+    for action in actions:
+        td["action"] = torch.full((2,), action)
+        td = env.step(td)["next"]
+        frames.append(td["pose_history"][:, -1])
+        poses.append(td["pose"])
+        deltas.append(td["pose_delta"])
+    assert td["pose_history"].shape == (2, 3, 8)
+    limit, (low, high) = absolute.pitch_limit, absolute.height
+    for frame, pose, delta in zip(frames, poses, deltas, strict=True):
+        torch.testing.assert_close(frame[:, :6], delta)
+        torch.testing.assert_close(frame[:, 6], pose[:, 4] / limit)
+        torch.testing.assert_close(frame[:, 7], 2 * (pose[:, 2] - low) / (high - low) - 1)
+    assert torch.allclose(frames[-1][:, 6], torch.ones(2))  # at the pitch clamp: exactly 1
+    assert (td["pose_history"][:, :, 6] == 1).all()  # every kept frame says so, no turn among them
+    assert (td["pose_history"][:, :, 4] == 0).all()  # while the relative moves no longer show it
+    assert frames[-1][:, 7].le(frames[5][:, 7]).all()  # the descent (where not refused) shows in the height
+    assert frames[-1][:, 7].lt(frames[5][:, 7]).any()
+    assert td["pose_history"][..., 6:].abs().le(1 + 1e-6).all()
+
+
+def test_absolute_pose_history_pads_with_zero_frames_after_a_reset():
+    env, _ = _absolute_env()
+    history = env.reset()["pose_history"]
+    assert (history[:, :-1] == 0).all()
+    assert history[:, -1, 6:].abs().sum() > 0  # the start height is known at once
+
+
+def test_absolute_pose_needs_ranges():
+    with pytest.raises(ValueError, match="pitch_limit"):
+        AbsolutePose(pitch_limit=0.0, height=(0.0, 1.0))
+    with pytest.raises(ValueError, match="high > low"):
+        AbsolutePose(pitch_limit=1.0, height=(1.0, 1.0))
 
 
 def test_length_must_be_positive():
