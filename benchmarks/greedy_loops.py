@@ -19,12 +19,20 @@ episodes (the scenes and starts of ``vpp-eval`` with the same seed):
   episode has been in before, refused moves included: every kind of loop, also the ones
   an action mask does not stop (turning back and forth, a square walk);
 - ``idle_share``: the share of steps that find no new cell at all;
+- ``undo_share``: the share of steps that undo the step before (``backward`` after
+  ``forward``, ``yaw_right`` after ``yaw_left``, the previous move not refused): two-step
+  loops, the kind ``env.backtrack_mask`` forbids;
+- ``max_q_idle`` and ``max_q_finding``: the median best Q-value on steps that find nothing
+  and on those that find cells: a network that rates idling as highly as finding has not
+  learned that the loop earns nothing;
 - ``roi_coverage``: the final ROI coverage of the observable cells, mean over episodes.
 
 ``--action-mask`` evaluates the policy choosing only among the actions the env's
-``action_mask`` allows (those that change the pose), as ``vpp-eval action_mask=true``.
+``action_mask`` allows (those that change the pose), as ``vpp-eval action_mask=true``;
+``--backtrack-mask`` also removes the way back from that mask (``env.backtrack_mask=true``).
 
     python benchmarks/greedy_loops.py RUN_DIR/checkpoints/last.pt [--episodes 4] [--steps 400] [--action-mask]
+        [--backtrack-mask]
 """
 
 from __future__ import annotations
@@ -50,9 +58,14 @@ def _revisits(pose: torch.Tensor) -> torch.Tensor:
     return (near & earlier).any(-1)[:, 1:]
 
 
-def measure(checkpoint: Path, episodes: int, steps: int, seed: int, action_mask: bool = False) -> dict:
+def measure(
+    checkpoint: Path, episodes: int, steps: int, seed: int, action_mask: bool = False, backtrack_mask: bool = False
+) -> dict:
     cfg = OmegaConf.load(checkpoint.parent.parent / ".hydra" / "config.yaml")
-    env = env_from_config(cfg, num_envs=episodes, max_steps=steps, scene_pool=None, seed=seed)
+    env = env_from_config(
+        cfg, num_envs=episodes, max_steps=steps, scene_pool=None, seed=seed, backtrack_mask=backtrack_mask
+    )
+    inverse = torch.tensor([-1 if i is None else i for i in env.base_env.actions.inverse])
     policy = learned_policy(checkpoint, env, action_mask=action_mask)
     with torch.no_grad():
         td = env.rollout(steps, policy=policy, break_when_any_done=False)
@@ -68,9 +81,13 @@ def measure(checkpoint: Path, episodes: int, steps: int, seed: int, action_mask:
     # the start pose, then the pose after each step
     poses = torch.cat([td["pose"][:, :1], td["next", "pose"]], 1).double()
     new_cells = sum(td["next", k].reshape(q.shape[:2]) for k in ("new_roi", "new_occupied", "new_free"))
+    undo = (action[:, 1:] == inverse[action[:, :-1]]) & ~refused[:, :-1]
+    idle = new_cells == 0
+    best = top2[..., 0]
     return {
         "checkpoint": str(checkpoint),
         "action_mask": action_mask,
+        "backtrack_mask": backtrack_mask,
         "episodes": episodes,
         "steps": steps,
         "refused_share": round(float(refused.float().mean()), 3),
@@ -79,7 +96,10 @@ def measure(checkpoint: Path, episodes: int, steps: int, seed: int, action_mask:
         "q_gap_median": round(float(gap.median()), 4),
         "q_gap_below_margin": round(float((gap < margin).float().mean()), 3),
         "revisit_share": round(float(_revisits(poses).float().mean()), 3),
-        "idle_share": round(float((new_cells == 0).float().mean()), 3),
+        "idle_share": round(float(idle.float().mean()), 3),
+        "undo_share": round(float(undo.float().mean()), 3),
+        "max_q_idle": round(float(best[idle].median()), 2) if idle.any() else None,
+        "max_q_finding": round(float(best[~idle].median()), 2) if (~idle).any() else None,
         "roi_coverage": round(float(td["next", "coverage", "roi_observable"][:, -1].mean()), 3),
     }
 
@@ -91,8 +111,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=400)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--action-mask", action="store_true", help="act only among actions that change the pose")
+    parser.add_argument("--backtrack-mask", action="store_true", help="and not the one that undoes the last move")
     args = parser.parse_args()
-    print(json.dumps(measure(args.checkpoint, args.episodes, args.steps, args.seed, args.action_mask)))
+    found = measure(args.checkpoint, args.episodes, args.steps, args.seed, args.action_mask, args.backtrack_mask)
+    print(json.dumps(found))
 
 
 if __name__ == "__main__":

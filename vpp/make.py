@@ -40,6 +40,7 @@ from vpp.models import build_qnet
 from vpp.scene.layout import SceneConfig
 from vpp.sensor.camera import PinholeCamera
 from vpp.sensor.depth_camera import DepthCamera
+from vpp.transforms.backtrack_mask import BacktrackMask
 from vpp.transforms.observation_map import ObservationMap
 from vpp.transforms.pose_history import AbsolutePose, PoseHistory
 from vpp.transforms.reward import ExplorationReward
@@ -130,6 +131,7 @@ def make_env(
     max_steps: int | None = 300,
     pose_history: int = 5,
     pose_absolute: bool = False,
+    backtrack_mask: bool = False,
     observation_map: Mapping[str, Any] | None = None,
     visit_map: Mapping[str, Any] | None = None,
 ) -> TransformedEnv:
@@ -154,12 +156,15 @@ def make_env(
         pose_absolute: also give every pose-history frame the camera's absolute pitch and
             height (:class:`~vpp.transforms.AbsolutePose`; ``pose_history`` becomes
             ``(N, 8)``). The paper's network sees relative moves only.
+        backtrack_mask: the action mask also forbids undoing the last move
+            (:class:`~vpp.transforms.BacktrackMask`); not in the paper.
         observation_map: :class:`~vpp.transforms.ObservationMap` arguments.
         visit_map: :class:`~vpp.transforms.VisitMap` arguments.
 
-    Transform order: observation map (reads the belief), drop the belief, pose history,
-    visit map, reward, then TorchRL's ``StepCounter`` (truncation), ``RewardSum``
-    (``episode_reward``) and ``InitTracker`` (``is_init``).
+    Transform order: the backtrack mask (with ``backtrack_mask``), observation map (reads
+    the belief), drop the belief, pose history, visit map, reward, then TorchRL's
+    ``StepCounter`` (truncation), ``RewardSum`` (``episode_reward``) and ``InitTracker``
+    (``is_init``).
     """
     camera, belief_mode = _sensor(sensor)
     base = P3DEnv(
@@ -175,7 +180,9 @@ def make_env(
         device=device,
         seed=seed,
     )
-    return _transformed(base, reward, max_steps, pose_history, pose_absolute, observation_map, visit_map)
+    return _transformed(
+        base, reward, max_steps, pose_history, pose_absolute, backtrack_mask, observation_map, visit_map
+    )
 
 
 def _transformed(
@@ -184,6 +191,7 @@ def _transformed(
     max_steps: int | None,
     pose_history: int,
     pose_absolute: bool,
+    backtrack_mask: bool,
     observation_map: Mapping[str, Any] | None,
     visit_map: Mapping[str, Any] | None,
 ) -> TransformedEnv:
@@ -192,7 +200,10 @@ def _transformed(
     unknown = set(reward_fields) - {"terms", "scale"}
     if unknown or "terms" not in reward_fields:
         raise ValueError(f"make_env: reward needs 'terms' (and optional 'scale'), got keys {sorted(reward_fields)}")
+    if backtrack_mask and not getattr(base, "writes_action_mask", False):
+        raise ValueError(f"backtrack_mask=true: this env ({type(base).__name__}) writes no action_mask to narrow")
     transforms = Compose(
+        *([BacktrackMask(base.actions.inverse)] if backtrack_mask else []),
         ObservationMap(base.geometry, **_plain(observation_map, "observation_map")),
         # The belief grid (passed by reference) must not reach collectors or buffers.
         ExcludeTransform("belief"),
@@ -220,6 +231,7 @@ def make_arm_env(
     max_steps: int | None = 300,
     pose_history: int = 5,
     pose_absolute: bool = False,
+    backtrack_mask: bool = False,
     observation_map: Mapping[str, Any] | None = None,
     visit_map: Mapping[str, Any] | None = None,
 ) -> TransformedEnv:
@@ -234,6 +246,7 @@ def make_arm_env(
         max_steps: as :func:`make_env`.
         pose_history: as :func:`make_env`.
         pose_absolute: as :func:`make_env`.
+        backtrack_mask: as :func:`make_env` (needs ``arm.action_mask``).
         observation_map: as :func:`make_env`.
         visit_map: as :func:`make_env`.
 
@@ -255,7 +268,9 @@ def make_arm_env(
         except TypeError as error:
             raise ValueError(f"make_arm_env: bad arm config {fields}: {error}") from error
     base = ArmEnv(num_envs=num_envs, config=arm, seed=seed)
-    return _transformed(base, reward, max_steps, pose_history, pose_absolute, observation_map, visit_map)
+    return _transformed(
+        base, reward, max_steps, pose_history, pose_absolute, backtrack_mask, observation_map, visit_map
+    )
 
 
 def plain_data(value: Any) -> Any:

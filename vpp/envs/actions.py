@@ -139,6 +139,20 @@ class ActionSet:
     def names(self) -> list[str]:
         return [a.name for a in self.actions]
 
+    @property
+    def inverse(self) -> list[int | None]:
+        """Per action id, the id of the action that undoes it (same kind and axis, the other
+        sign), or ``None``. A move along a camera axis leaves the orientation as it was and
+        a turn changes one angle, so the inverse returns to the pose before (where no pitch
+        clamp shortened the turn).
+
+        >>> actions = ActionSet.standard()
+        >>> [actions.names[i] for i in actions.inverse[:3]]
+        ['backward', 'forward', 'right']
+        """
+        index = {(a.kind, a.axis, a.sign): i for i, a in enumerate(self.actions)}
+        return [index.get((a.kind, a.axis, -a.sign)) for a in self.actions]
+
     def is_move(self, action: torch.Tensor) -> torch.Tensor:
         """Boolean, same shape as ``action``: which ids translate the camera."""
         return self._is_move.to(action.device)[action]
