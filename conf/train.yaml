@@ -16,6 +16,7 @@ defaults:
 seed: 0
 device: cpu            # cuda moves the env, the network and the replay buffer there
 resume: false          # continue from <run dir>/checkpoints/last.pt (use with hydra.run.dir=...)
+init_from: null        # start both Q-networks from a vpp-train checkpoint or a policy file (pretrained: vpp's own); optimiser, schedules and replay start fresh
 
 env:
   num_envs: 4

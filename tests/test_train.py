@@ -76,6 +76,49 @@ def test_killed_run_resumes_at_the_saved_frame_count_with_the_same_weights(tmp_p
     assert summary["wall_s"] > saved["wall_s"] > 0
 
 
+def _saved_run(run_dir: Path, *overrides: str) -> Path:
+    """A smoke run with its config saved where Hydra saves it; its last checkpoint."""
+    cfg = _cfg(*overrides)
+    (run_dir / ".hydra").mkdir(parents=True)
+    (run_dir / ".hydra" / "config.yaml").write_text(OmegaConf.to_yaml(cfg))
+    run(cfg, run_dir)
+    return run_dir / "checkpoints" / "last.pt"
+
+
+def _target_weights(state: dict) -> dict[str, torch.Tensor]:
+    prefix = "target_value_network_params"
+    loss = state["agent"]["loss"]
+    return {k.replace(prefix, "value_network_params"): v for k, v in loss.items() if k.startswith(prefix)}
+
+
+@pytest.mark.parametrize("source", ["checkpoint", "pretrained"])
+def test_init_from_starts_both_networks_from_the_source_with_a_fresh_learner(tmp_path, source):
+    """Before replay_start (32 frames) nothing is learned: the fine-tune's checkpoint holds
+    the source's weights in its online and its target network, at its own frame count."""
+    if source == "checkpoint":
+        init = _saved_run(tmp_path / "source", "train.total_frames=60", "eval.steps=3")
+        expected = _online_weights(torch.load(init, weights_only=False))
+    else:
+        from vpp.pretrained import read_policy
+
+        init = "pretrained"
+        expected = {f"value_network_params.{k}": v for k, v in read_policy()["weights"].items()}
+    run(_cfg(f"init_from={init}", "train.total_frames=8", "eval.steps=3"), tmp_path / "tune")
+    tuned = torch.load(tmp_path / "tune" / "checkpoints" / "last.pt", weights_only=False)
+    assert tuned["frames"] == 8 and tuned["agent"]["updates"] == 0
+    for weights in (_online_weights(tuned), _target_weights(tuned)):
+        assert weights.keys() == expected.keys()
+        for key, value in expected.items():
+            torch.testing.assert_close(weights[key], value)
+
+
+def test_init_from_a_network_of_other_inputs_fails_at_start_naming_them(tmp_path):
+    init = _saved_run(tmp_path / "source", "train.total_frames=40", "eval.steps=3")
+    with pytest.raises(ValueError, match=r"'pose_history' of shape \(5, 6\), this env writes \(3, 6\)"):
+        run(_cfg(f"init_from={init}", "env.pose_history=3", "train.total_frames=8"), tmp_path / "tune")
+    assert not (tmp_path / "tune" / "checkpoints").exists()
+
+
 def test_smoke_multirun_runs_each_job(tmp_path):
     sweep = tmp_path / "sweep"
     overrides = ["experiment=smoke", "train.total_frames=40", "eval.steps=4", f"hydra.sweep.dir={sweep}"]

@@ -41,7 +41,7 @@ from vpp.agents.checkpoint import actor_state, checkpoint_info, save_atomic
 from vpp.agents.dqn import epsilon_greedy, make_actor
 from vpp.make import INPUT_KEYS, plain_data, qnet_for_shapes
 
-__all__ = ["FORMAT", "PRETRAINED", "export_policy", "load_pretrained", "read_policy"]
+__all__ = ["FORMAT", "PRETRAINED", "export_policy", "load_pretrained", "network_weights", "read_policy"]
 
 #: The policy file's format tag (bumped when its entries change meaning).
 FORMAT = "vpp-policy/1"
@@ -221,6 +221,26 @@ def load_pretrained(
     actor.load_state_dict(policy["weights"])
     actor = actor.to(device)
     return actor if epsilon <= 0 else epsilon_greedy(actor, epsilon, masked)
+
+
+def network_weights(source: str | Path, env: EnvBase) -> dict[str, torch.Tensor]:
+    """The online Q-network's weights of a policy file (``pretrained``: the shipped one) or
+    of a ``vpp-train`` checkpoint, keyed as :func:`~vpp.agents.dqn.make_actor` names them,
+    after checking that the network fits ``env`` (:func:`check_env`): what
+    ``vpp-train init_from=...`` starts from.
+
+    Raises:
+        ValueError: naming the file and what differs from ``env``.
+    """
+    if is_policy_file(source):
+        policy = read_policy(source)
+        check_env(policy, env, _resolve(source))
+        return dict(policy["weights"])
+    checkpoint = Path(source)
+    if not checkpoint.is_file():
+        raise ValueError(f"checkpoint {checkpoint} does not exist")
+    check_env(run_spec(_run_config(checkpoint)), env, checkpoint)
+    return actor_state(checkpoint)
 
 
 def _run_config(checkpoint: Path) -> dict[str, Any]:

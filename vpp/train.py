@@ -12,6 +12,7 @@ run directory: the resolved config (Hydra's ``.hydra/``), the logger's metrics
     vpp-train experiment=paper device=cuda     # the paper's budget
     vpp-train -m reward=paper,roi_only network=ot,o seed=0,1   # a sweep
     vpp-train hydra.run.dir=outputs/run1 resume=true           # continue a killed run
+    vpp-train scene=paper_task sensor=paper_task init_from=pretrained   # fine-tune vpp's own policy
 """
 
 from __future__ import annotations
@@ -28,10 +29,12 @@ from torchrl.record.loggers import get_logger
 
 from vpp.agents import DQNAgent, DQNConfig, with_epsilon
 from vpp.agents.baselines import make_policy
+from vpp.agents.checkpoint import init_networks
 from vpp.agents.trainer import TrainConfig, train
 from vpp.envs import COVERAGE_KEYS, KEYS
 from vpp.evaluation.runner import run_episodes
 from vpp.make import env_for_worker, env_from_config, qnet_from_config
+from vpp.pretrained import network_weights
 from vpp.viz import plot_coverage_curves
 
 EVAL_EPSILON = 0.15
@@ -75,6 +78,9 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     env = env_from_config(cfg, seed=int(cfg.seed))
     qnet = qnet_from_config(cfg.network, env)
     agent = DQNAgent(qnet, qnet.in_keys, env.action_spec, agent_config, device=cfg.device)
+    resuming = bool(cfg.resume) and (out_dir / "checkpoints" / "last.pt").exists()
+    if cfg.get("init_from") and not resuming:  # a resumed fine-tune continues from its own checkpoint
+        init_networks(agent, network_weights(str(cfg.init_from), env), cfg.init_from)
     logger = _logger(cfg, out_dir)
     summary = train(
         env,

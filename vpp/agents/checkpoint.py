@@ -21,10 +21,19 @@ from torchrl.modules import QValueActor
 
 from vpp.agents.dqn import make_actor
 
-__all__ = ["actor_state", "checkpoint_info", "load_actor", "load_checkpoint", "save_atomic", "save_checkpoint"]
+__all__ = [
+    "actor_state",
+    "checkpoint_info",
+    "init_networks",
+    "load_actor",
+    "load_checkpoint",
+    "save_atomic",
+    "save_checkpoint",
+]
 
-#: Where ``DQNLoss`` keeps the online network's weights in its state dict.
+#: Where ``DQNLoss`` keeps the online and the target network's weights in its state dict.
 _ONLINE_PREFIX = "value_network_params."
+_TARGET_PREFIX = "target_value_network_params."
 
 
 def _umask() -> int:
@@ -125,6 +134,25 @@ def actor_state(path: str | Path) -> dict[str, torch.Tensor]:
     if not state:
         raise ValueError(f"{path}: no online Q-network weights ({_ONLINE_PREFIX}*) in the agent's loss state")
     return state
+
+
+def init_networks(agent, weights: dict[str, torch.Tensor], source: str | Path) -> None:
+    """Start ``agent``'s online and target Q-networks from ``weights`` (keyed as
+    :func:`actor_state` returns them), leaving its optimiser, schedules, counters and replay
+    buffer fresh: a fine-tune, not a resume.
+
+    Raises:
+        ValueError: naming ``source`` and the weights that are missing, unexpected or of
+            another shape.
+    """
+    state = {prefix + key: value for prefix in (_ONLINE_PREFIX, _TARGET_PREFIX) for key, value in weights.items()}
+    try:
+        missing, unexpected = agent.loss.load_state_dict(state, strict=False)
+    except RuntimeError as error:  # a weight of another shape
+        raise ValueError(f"{source} does not fit this network: {error}") from error
+    missing = [k for k in missing if k.startswith((_ONLINE_PREFIX, _TARGET_PREFIX))]
+    if missing or unexpected:
+        raise ValueError(f"{source} does not fit this network: missing {missing}, unexpected {list(unexpected)}")
 
 
 def load_actor(
