@@ -21,7 +21,7 @@ from vpp.envs.keys import KEYS
 from vpp.evaluate import run
 from vpp.evaluation.runner import run_episodes
 from vpp.make import qnet_from_config
-from vpp.pretrained import FORMAT, export_policy, load_pretrained, read_policy, shipped_path
+from vpp.pretrained import FORMAT, env_settings, export_policy, load_pretrained, read_policy, shipped_path
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -40,13 +40,14 @@ def test_the_shipped_policy_is_package_data_small_and_complete():
     assert path.stat().st_size < 10 * 2**20
     policy = read_policy()
     assert policy["format"] == FORMAT and policy["num_actions"] == 10
-    assert policy["inputs"] == {"observation_map": [20, 18, 36], "pose_history": [5, 6]}
+    assert policy["inputs"] == {"observation_map": [20, 18, 36], "pose_history": [5, 8]}  # with the absolute pose
+    assert env_settings()["pose_absolute"] is True
     assert policy["trained"]["frames"] > 0 and policy["trained"]["wall_s"] > 0
     assert policy["figures"]["policies"], "the figures it reached ship with it"
 
 
 def test_it_acts_on_make_env_outputs_choosing_only_allowed_actions():
-    env = vpp.make_env(num_envs=2, scene=TINY, max_steps=20, seed=3)
+    env = vpp.make_env(num_envs=2, scene=TINY, max_steps=20, seed=3, **env_settings())
     policy = vpp.load_pretrained(env)  # trained masked: masked where the env writes action_mask
     td = env.rollout(20, policy)
     chosen = td["action_mask"].gather(-1, td["action"].unsqueeze(-1))
@@ -58,7 +59,7 @@ def test_it_beats_random_on_a_small_seeded_evaluation():
     # The default task's world, the one it trained on; the same three scenes and starts for both.
     figures = {}
     for name in ("learned", "random"):
-        env = vpp.make_env(num_envs=3, max_steps=60, scene_pool=None, seed=11)
+        env = vpp.make_env(num_envs=3, max_steps=60, scene_pool=None, seed=11, **env_settings())
         policy = load_pretrained(env) if name == "learned" else make_policy("random", env, seed=0)
         figures[name] = float(run_episodes(env, policy, 60)["roi_observable"][:, -1].mean())
     assert figures["learned"] > figures["random"] + 0.05, figures
@@ -71,13 +72,13 @@ def test_it_beats_random_on_a_small_seeded_evaluation():
             {"observation_map": {"segments": 4}},
             r"'observation_map' of shape \(20, 18, 36\), this env writes \(16, 18, 36\)",
         ),
-        ({"pose_history": 3}, r"'pose_history' of shape \(5, 6\), this env writes \(3, 6\)"),
-        ({"pose_absolute": True}, r"'pose_history' of shape \(5, 6\), this env writes \(5, 8\)"),
+        ({"pose_history": 3}, r"'pose_history' of shape \(5, 8\), this env writes \(3, 8\)"),
+        ({"pose_absolute": False}, r"'pose_history' of shape \(5, 8\), this env writes \(5, 6\)"),
         ({"actions": {"roll": True}}, r"among 10 actions, this env has 12"),
     ],
 )
 def test_an_env_with_other_inputs_or_actions_is_refused_naming_what_differs(settings, message):
-    env = vpp.make_env(num_envs=1, scene=TINY, **settings)
+    env = vpp.make_env(num_envs=1, scene=TINY, **{**env_settings(), **settings})
     with pytest.raises(ValueError, match=message) as error:
         load_pretrained(env)
     assert "pretrained_policy.pt does not fit this env" in str(error.value)
@@ -106,7 +107,7 @@ def test_a_policy_file_is_read_once_per_version(tmp_path, monkeypatch):
     loads = []
     real_load = torch.load
     monkeypatch.setattr(torch, "load", lambda *a, **k: loads.append(a[0]) or real_load(*a, **k))
-    env = vpp.make_env(num_envs=1, scene=TINY)
+    env = vpp.make_env(num_envs=1, scene=TINY, **env_settings())
     for epsilon in (0.0, 0.15):
         load_pretrained(env, path, epsilon=epsilon)
     assert len(loads) == 1
@@ -155,7 +156,8 @@ def _eval_cfg(*overrides):
 
 
 def test_vpp_eval_evaluates_the_shipped_policy_by_name(tmp_path):
-    summary = run(_eval_cfg("policy=[learned,random]", "checkpoint=pretrained", "epsilon=[0,0.15]"), tmp_path)
+    cfg = _eval_cfg("policy=[learned,random]", "checkpoint=pretrained", "env.pose_absolute=true", "epsilon=[0,0.15]")
+    summary = run(cfg, tmp_path)
     assert list(summary["policies"]) == ["learned, masked", "learned (eps 0.15), masked", "random"]
 
 

@@ -103,7 +103,8 @@ def test_init_from_starts_both_networks_from_the_source_with_a_fresh_learner(tmp
 
         init = "pretrained"
         expected = {f"value_network_params.{k}": v for k, v in read_policy()["weights"].items()}
-    run(_cfg(f"init_from={init}", "train.total_frames=8", "eval.steps=3"), tmp_path / "tune")
+    absolute = ["env.pose_absolute=true"] if source == "pretrained" else []  # the inputs the shipped one reads
+    run(_cfg(f"init_from={init}", *absolute, "train.total_frames=8", "eval.steps=3"), tmp_path / "tune")
     tuned = torch.load(tmp_path / "tune" / "checkpoints" / "last.pt", weights_only=False)
     assert tuned["frames"] == 8 and tuned["agent"]["updates"] == 0
     for weights in (_online_weights(tuned), _target_weights(tuned)):

@@ -8,7 +8,9 @@ module that acts on :func:`vpp.make_env` outputs; ``vpp-eval policy=learned
 checkpoint=pretrained`` evaluates the shipped one beside any other policy.
 
 >>> import vpp
->>> env = vpp.make_env(num_envs=1, scene={"world_size": [1.5, 1.5, 1.0], "resolution": 0.05, "num_plants": 1})
+>>> from vpp.pretrained import env_settings
+>>> tiny = {"world_size": [1.5, 1.5, 1.0], "resolution": 0.05, "num_plants": 1}
+>>> env = vpp.make_env(num_envs=1, scene=tiny, **env_settings())  # the inputs it reads
 >>> policy = vpp.load_pretrained(env)  # reads observation_map, pose_history (and action_mask)
 >>> env.rollout(3, policy)["action"].shape
 torch.Size([1, 3])
@@ -41,7 +43,7 @@ from vpp.agents.checkpoint import actor_state, checkpoint_info, save_atomic
 from vpp.agents.dqn import epsilon_greedy, make_actor
 from vpp.make import INPUT_KEYS, plain_data, qnet_for_shapes
 
-__all__ = ["FORMAT", "PRETRAINED", "export_policy", "load_pretrained", "network_weights", "read_policy"]
+__all__ = ["FORMAT", "PRETRAINED", "env_settings", "export_policy", "load_pretrained", "network_weights", "read_policy"]
 
 #: The policy file's format tag (bumped when its entries change meaning).
 FORMAT = "vpp-policy/1"
@@ -176,6 +178,18 @@ def check_env(policy: Mapping[str, Any], env: EnvBase, source: str | Path = PRET
             f"policy {source} does not fit this env: {'; '.join(problems)} (it trained with env settings "
             f"{json.dumps(settings)})"
         )
+
+
+def env_settings(path: str | Path | None = None) -> dict[str, Any]:
+    """The :func:`vpp.make_env` arguments a policy file's network needs (default: the
+    shipped policy's): those of :data:`_SHAPE_SETTINGS` it trained with, so that
+    ``vpp.make_env(**env_settings())`` writes the inputs it reads.
+
+    >>> env_settings()["pose_absolute"]  # the shipped policy also reads the absolute pitch and height
+    True
+    """
+    trained = read_policy(path)["env"]
+    return {key: trained[key] for key in _SHAPE_SETTINGS if trained.get(key) is not None}
 
 
 def load_pretrained(

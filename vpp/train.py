@@ -12,7 +12,7 @@ run directory: the resolved config (Hydra's ``.hydra/``), the logger's metrics
     vpp-train experiment=paper device=cuda     # the paper's budget
     vpp-train -m reward=paper,roi_only network=ot,o seed=0,1   # a sweep
     vpp-train hydra.run.dir=outputs/run1 resume=true           # continue a killed run
-    vpp-train scene=paper_task sensor=paper_task init_from=pretrained   # fine-tune vpp's own policy
+    vpp-train scene=paper_task sensor=paper_task env.pose_absolute=true init_from=pretrained  # fine-tune vpp's own
 """
 
 from __future__ import annotations
