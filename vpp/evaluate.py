@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import json
 import shlex
-import warnings
 from pathlib import Path
 
 import hydra
@@ -37,10 +36,9 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 from tensordict import TensorDict
 from tqdm.auto import tqdm
 
-from vpp.agents import ACTION_MASK_KEY
 from vpp.agents.baselines import BASELINES, make_policy
 from vpp.agents.checkpoint import load_actor
-from vpp.agents.dqn import epsilon_greedy
+from vpp.agents.dqn import acts_masked, epsilon_greedy
 from vpp.envs.keys import KEYS
 from vpp.evaluation.runner import run_episodes, write_results
 from vpp.make import env_from_config, qnet_from_config
@@ -75,20 +73,13 @@ def resolve_action_mask(checkpoint: str | Path, env, requested: bool | None = No
     offers a mask: a masked P3D checkpoint in the arm env without ``env.arm.action_mask``
     runs unmasked, with a warning.
     """
-    has_mask = ACTION_MASK_KEY in env.observation_spec.keys()  # noqa: SIM118 (a spec, not a dict)
-    name = type(getattr(env, "base_env", env)).__name__
+    trained = False
     if requested is None:
         if is_policy_file(checkpoint):
             trained = bool(read_policy(checkpoint)["action_mask"])
         else:
             trained = bool(_run_config(checkpoint).get("agent", {}).get("action_mask", False))
-        if trained and not has_mask:
-            message = f"{checkpoint} trained with the action mask; {name} has none, so it acts unmasked"
-            warnings.warn(message, stacklevel=2)
-        return trained and has_mask
-    if requested and not has_mask:
-        raise ValueError(f"action_mask=true: this env ({name}) has no {ACTION_MASK_KEY!r}")
-    return bool(requested)
+    return acts_masked(env, trained, requested, checkpoint)
 
 
 def learned_policy(

@@ -27,7 +27,6 @@ import functools
 import json
 import os
 import platform
-import warnings
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -38,9 +37,8 @@ import yaml
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
 
-from vpp.agents import ACTION_MASK_KEY
 from vpp.agents.checkpoint import actor_state, checkpoint_info, save_atomic
-from vpp.agents.dqn import epsilon_greedy, make_actor
+from vpp.agents.dqn import acts_masked, epsilon_greedy, make_actor
 from vpp.make import INPUT_KEYS, plain_data, qnet_for_shapes
 
 __all__ = ["FORMAT", "PRETRAINED", "env_settings", "export_policy", "load_pretrained", "network_weights", "read_policy"]
@@ -220,16 +218,7 @@ def load_pretrained(
     source = _resolve(path)
     policy = read_policy(source)
     check_env(policy, env, source)
-    has_mask = ACTION_MASK_KEY in env.observation_spec.keys()  # noqa: SIM118 (a spec, not a dict)
-    if action_mask and not has_mask:
-        raise ValueError(f"action_mask=True: this env ({type(env).__name__}) writes no {ACTION_MASK_KEY!r}")
-    if action_mask is None:
-        masked = bool(policy["action_mask"]) and has_mask
-        if policy["action_mask"] and not has_mask:
-            message = f"{source} trained with the action mask; this env has none, so it acts unmasked"
-            warnings.warn(message, stacklevel=2)
-    else:
-        masked = bool(action_mask)
+    masked = acts_masked(env, bool(policy["action_mask"]), action_mask, source)
     qnet = qnet_for_shapes(policy["network"], policy["inputs"], policy["num_actions"])
     actor = make_actor(qnet, list(qnet.in_keys), int(policy["num_actions"]), masked, device)
     actor.load_state_dict(policy["weights"])

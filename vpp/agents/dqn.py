@@ -23,6 +23,7 @@ torch.Size([2])
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -42,7 +43,7 @@ from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate
 
 from vpp.envs.keys import KEYS
 
-__all__ = ["ACTION_MASK_KEY", "DQNAgent", "DQNConfig", "epsilon_greedy", "make_actor", "with_epsilon"]
+__all__ = ["ACTION_MASK_KEY", "DQNAgent", "DQNConfig", "acts_masked", "epsilon_greedy", "make_actor", "with_epsilon"]
 
 #: ``DQNConfig.precision`` to the autocast dtype of the update's forward passes.
 PRECISIONS: dict[str, torch.dtype | None] = {"fp32": None, "bf16": torch.bfloat16}
@@ -74,6 +75,24 @@ def make_actor(
     module = TensorDictModule(qnet.to(device), in_keys=list(in_keys), out_keys=["action_value"])
     mask_key = ACTION_MASK_KEY if action_mask else None
     return QValueActor(module, spec=spec, action_space="categorical", action_mask_key=mask_key)
+
+
+def acts_masked(env, trained: bool, requested: bool | None, source: object) -> bool:
+    """Whether a learned policy (of ``source``, which trained masked or not) acts masked in ``env``.
+
+    ``requested`` true needs the env's ``action_mask`` (a clear error otherwise); false is
+    false; ``None`` is what it trained with, where the env offers a mask: a masked P3D
+    policy in the arm env without ``env.arm.action_mask`` runs unmasked, with a warning.
+    """
+    has_mask = ACTION_MASK_KEY in env.observation_spec.keys()  # noqa: SIM118 (a spec, not a dict)
+    name = type(getattr(env, "base_env", env)).__name__
+    if requested is None:
+        if trained and not has_mask:
+            warnings.warn(f"{source} trained with the action mask; {name} has none, so it acts unmasked", stacklevel=3)
+        return bool(trained) and has_mask
+    if requested and not has_mask:
+        raise ValueError(f"action_mask=true: this env ({name}) has no {ACTION_MASK_KEY!r}")
+    return bool(requested)
 
 
 def epsilon_greedy(actor: QValueActor, epsilon: float, action_mask: bool = False) -> TensorDictSequential:
