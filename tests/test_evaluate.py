@@ -115,9 +115,12 @@ def _results_page():
     return module.results_page
 
 
-def test_a_training_checkpoint_is_evaluated_greedy_and_epsilon_greedy(learned_eval):
+def test_a_training_checkpoint_is_evaluated_greedy_and_epsilon_greedy(learned_eval, checkpoint):
     _, summary = learned_eval
     assert list(summary["policies"]) == ["learned", "learned (eps 0.15)"]
+    # the results name the checkpoint they came from, as it was when the evaluation started
+    trained = summary["meta"]["checkpoint"]
+    assert trained["source"] == str(checkpoint) and trained["frames"] == 40 and trained["wall_s"] > 0
 
 
 def test_masked_evaluation_adds_masked_rows_and_its_policy_is_never_refused_a_move(masked_eval):
@@ -167,6 +170,7 @@ def test_the_generalisation_study_tabulates_each_policy_per_plant_count(study_ev
         assert figures["roi_coverage"] == per_count["policies"]["random"]["roi_coverage"]
     table = (out / "generalisation.md").read_text()
     assert "| policy | 1 plant | 2 plants |" in table and "| learned |" in table
+    assert study["meta"]["checkpoint"]["frames"] == 40
 
 
 @pytest.mark.parametrize(
@@ -199,6 +203,8 @@ def test_the_docs_results_page_reports_these_runs_and_the_commands_that_made_the
         and "paper (learned" not in text
     )
     assert "`vpp-eval`" in text and "frames (environment steps): 40" in text
+    # the comparison's and the study's learned rows both name their checkpoint
+    assert text.count("checkpoints/last.pt`, 40 frames, ") == 2
     assert (tmp_path / "site" / "images" / "results" / "coverage_custom_task.png").stat().st_size > 5_000
     masked_page = results_page(masked_dir, out=tmp_path / "site" / "masked.md").read_text()
     assert "| learned (eps 0.15), masked |" in masked_page and "*masked*: the same network" in masked_page

@@ -29,6 +29,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
+#: What vpp-eval records of the policy a learned row came from (vpp.pretrained.training_facts).
+_FACTS = ("frames", "episodes", "wall_s", "command")
 TINY = {"world_size": [1.5, 1.5, 1.0], "resolution": 0.05, "num_plants": 1}
 
 
@@ -159,6 +161,8 @@ def test_vpp_eval_evaluates_the_shipped_policy_by_name(tmp_path):
     cfg = _eval_cfg("policy=[learned,random]", "checkpoint=pretrained", "env.pose_absolute=true", "epsilon=[0,0.15]")
     summary = run(cfg, tmp_path)
     assert list(summary["policies"]) == ["learned, masked", "learned (eps 0.15), masked", "random"]
+    trained = read_policy()["trained"]
+    assert summary["meta"]["checkpoint"] == {"source": "pretrained", **{k: trained[k] for k in _FACTS}}
 
 
 def test_vpp_eval_refuses_a_checkpoint_that_does_not_fit_the_env(checkpoint, tmp_path):

@@ -10,12 +10,14 @@
 
 Scenes and start poses come from ``seed`` alone, so every policy plays exactly the same
 episodes. The run directory gets ``steps.csv`` (every step of every episode),
-``summary.json`` (per policy: ``roi_coverage``, ``occupied_coverage`` of observable cells
-with their 95 % half-widths ``*_ci``, ``roi_auc``, collisions, path length, decision
-time), ``results.md`` (the table), ``coverage.png`` (coverage vs step with bands, the
-paper's Fig. 6), ``trajectory.png`` (the first policy's first episode, Fig. 7a) and
-``observation_map.png`` (its last observation map, Fig. 4). In the arm env (``env=arm``)
-the fruit metrics are recorded every step too, and ``fruits.png`` draws them against
+``summary.json`` (its ``meta``: episodes, steps, seed, the command and, for a learned
+policy, the ``checkpoint``'s frames and training wall time; per policy: ``roi_coverage``,
+``occupied_coverage`` of observable cells with their 95 % half-widths ``*_ci``,
+``roi_auc``, collisions, path length, decision time), ``results.md`` (the table),
+``coverage.png`` (coverage vs step with bands, the paper's Fig. 6), ``trajectory.png``
+(the first policy's first episode, Fig. 7a) and ``observation_map.png`` (its last
+observation map, Fig. 4). In the arm env (``env=arm``) the fruit metrics are recorded
+every step too, and ``fruits.png`` draws them against
 simulated time and against steps (the paper's Fig. 7b-d).
 
 With ``plants`` a list (the paper's Table I: the same policy on 2, 4, 6 and 8 plants), each
@@ -42,7 +44,7 @@ from vpp.agents.dqn import acts_masked, epsilon_greedy
 from vpp.envs.keys import KEYS
 from vpp.evaluation.runner import run_episodes, write_results
 from vpp.make import env_from_config, qnet_from_config
-from vpp.pretrained import check_env, is_policy_file, load_pretrained, read_policy, run_spec
+from vpp.pretrained import check_env, is_policy_file, load_pretrained, read_policy, run_spec, training_facts
 from vpp.transforms import ObservationMap
 from vpp.viz import plot_coverage_curves, plot_fruit_curves, plot_observation_map, plot_trajectory
 
@@ -146,6 +148,12 @@ def _policies(cfg: DictConfig) -> list[str]:
     return names
 
 
+def _trained(cfg: DictConfig, names: list[str]) -> dict:
+    """``{"checkpoint": training_facts(...)}`` where a learned policy is evaluated (its
+    frames and wall time go with the results), else nothing."""
+    return {"checkpoint": training_facts(cfg.checkpoint)} if "learned" in names else {}
+
+
 def _is_arm(cfg: DictConfig) -> bool:
     return cfg.env.get("type", "p3d") == "arm"
 
@@ -177,6 +185,8 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
         return generalisation(cfg, out_dir, command)
     names = _policies(cfg)
     _epsilons(cfg), _masks(cfg)
+    # read before the episodes: a training run that goes on may overwrite its last.pt meanwhile
+    trained = _trained(cfg, names)
     results, first_env = {}, None
     for name in tqdm(names, desc="policies", disable=len(names) == 1):
         for label, env, policy in _instances(cfg, name):
@@ -195,6 +205,7 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
         "plants": int(cfg.scene.num_plants),
         "policies": names,
         "command": command,
+        **trained,
     }
     summary = write_results(out_dir, results, meta)
     curves = {name: {k: r[k] for k in (KEYS.roi_observable, KEYS.occupied_observable)} for name, r in results.items()}
@@ -232,7 +243,8 @@ def generalisation(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") ->
     """
     counts = _plant_counts(cfg)
     assert counts is not None
-    _policies(cfg)
+    names = _policies(cfg)
+    trained = _trained(cfg, names)
     table: dict[str, dict[str, dict[str, float]]] = {}
     first = None
     for n in counts:
@@ -246,6 +258,7 @@ def generalisation(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") ->
             table.setdefault(label, {})[str(n)] = {k: figures[k] for k in keys}
     meta = {"episodes": int(cfg.episodes), "steps": int(cfg.steps), "seed": int(cfg.seed), "plants": counts}
     meta["command"] = command
+    meta.update(trained)
     out = {"meta": meta, "generalisation": table, "policies": first["policies"]}
     (out_dir / "generalisation.json").write_text(json.dumps(out, indent=2))
     header = "| policy | " + " | ".join(f"{n} plant{'s' * (n != 1)}" for n in counts) + " |"

@@ -41,7 +41,16 @@ from vpp.agents.checkpoint import actor_state, checkpoint_info, save_atomic
 from vpp.agents.dqn import acts_masked, epsilon_greedy, make_actor
 from vpp.make import INPUT_KEYS, plain_data, qnet_for_shapes
 
-__all__ = ["FORMAT", "PRETRAINED", "env_settings", "export_policy", "load_pretrained", "network_weights", "read_policy"]
+__all__ = [
+    "FORMAT",
+    "PRETRAINED",
+    "env_settings",
+    "export_policy",
+    "load_pretrained",
+    "network_weights",
+    "read_policy",
+    "training_facts",
+]
 
 #: The policy file's format tag (bumped when its entries change meaning).
 FORMAT = "vpp-policy/1"
@@ -119,6 +128,37 @@ def is_policy_file(path: str | Path) -> bool:
     except Exception:  # missing, or a training checkpoint (it holds more than weights_only allows)
         return False
     return isinstance(data, dict) and data.get("format") == FORMAT
+
+
+def training_facts(source: str | Path) -> dict[str, Any]:
+    """What training made a policy source: ``frames``, ``episodes`` and ``wall_s`` (seconds
+    of training; 0 where not recorded), and ``command`` where the source records it (a
+    policy file does), with ``source`` as given.
+
+    ``vpp-eval`` records these when it starts, so its results name the checkpoint they came
+    from even after the run goes on training and overwrites ``last.pt``.
+
+    >>> facts = training_facts("pretrained")
+    >>> facts["source"], facts["frames"] > 0, facts["wall_s"] > 0
+    ('pretrained', True, True)
+
+    Raises:
+        ValueError: naming the file, when it is neither a policy file nor a readable
+            ``vpp-train`` checkpoint.
+    """
+    facts: dict[str, Any] = {"source": str(source)}
+    if is_policy_file(source):
+        trained = read_policy(source)["trained"]
+        facts.update({k: trained[k] for k in ("frames", "episodes", "wall_s", "command") if k in trained})
+        return facts
+    path = Path(source)
+    if not path.is_file():
+        raise ValueError(f"checkpoint {path} does not exist")
+    try:
+        facts.update(checkpoint_info(path))
+    except Exception as error:
+        raise ValueError(f"cannot read checkpoint {path}: {error}") from error
+    return facts
 
 
 def _env_inputs(env: EnvBase) -> dict[str, tuple[int, ...]]:

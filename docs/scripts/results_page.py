@@ -3,10 +3,15 @@
 Every number on the page comes from a run's ``summary.json`` (or a generalisation study's
 ``generalisation.json``), printed beside the command that produced it (``vpp-eval``
 records it in ``meta.command``) and beside the paper's figures (``docs/paper.md``); the
-run's coverage plot is copied next to the page. Regenerate after a new evaluation, from
-the repository root:
+run's coverage plot is copied next to the page. Several runs of one task (the same
+episodes) make one table: a new checkpoint's learned rows beside the baselines of an
+earlier run, picked with ``DIR::name,name`` (``DIR::rvp,random``; ``learned`` picks every
+learned variant), and the plot is then drawn from their ``steps.csv``, so it shows exactly
+the table's rows. The learned rows name their checkpoint, its frames and its training wall
+time (recorded by ``vpp-eval`` in ``meta.checkpoint``). Regenerate after a new evaluation,
+from the repository root:
 
-    python docs/scripts/results_page.py outputs/eval/<run> [<run on another task> ...] \\
+    python docs/scripts/results_page.py outputs/eval/<run> [<run>::<policy>,... ...] \\
         [--study outputs/eval/<study run> ...] [--training outputs/train/<run> ...] \\
         [--arm outputs/eval/<arm run> ...] [--remark "<a note>" ...] [--out docs/results.md]
 
@@ -39,6 +44,7 @@ True
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import shlex
 import shutil
@@ -180,11 +186,11 @@ def _portable(command: str, source: Path) -> str:
     return shlex.join(words) if changed else command  # unchanged: its own quoting kept
 
 
-def _comparison(summary: dict, task: str, source: Path) -> list[str]:
-    meta = summary["meta"]
+def _comparison(summary: dict, task: str) -> list[str]:
+    meta = summary["meta"]  # commands already portable (_merged)
     paper = task == PAPER_TASK  # the paper's figures compare only with its own task
     lines = [
-        f"`{_portable(meta.get('command', 'vpp-eval'), source)}`",
+        f"`{meta.get('command', 'vpp-eval')}`",
         "",
         f"{meta['episodes']} episodes of {meta['steps']} steps, seed {meta['seed']}; coverage of observable "
         "cells at the last step, mean ± 95 % CI; ROI AUC is the area under the ROI coverage curve (1 = all "
@@ -201,7 +207,13 @@ def _comparison(summary: dict, task: str, source: Path) -> list[str]:
             f"{s['collisions']:.1f} | {s['path_length_m']:.1f} | {s['decision_ms']:.1f} |"
             + (f" {_paper(label)} |" if paper else "")
         )
-    return lines + _masked_note(summary["policies"])
+    return lines + _notes(summary)
+
+
+def _notes(summary: dict) -> list[str]:
+    """What the rows' labels cannot say: the learned rows' checkpoints, what *masked* is."""
+    learned = summary["meta"].get("learned_from", [])
+    return (["", *learned] if learned else []) + _masked_note(summary["policies"])
 
 
 def _generalisation(study: dict, task: str, source: Path) -> list[str]:
@@ -224,7 +236,8 @@ def _generalisation(study: dict, task: str, source: Path) -> list[str]:
     if task == PAPER_TASK:  # the paper's figures compare only with its own task
         paper = [f"{PAPER_GENERALISATION[n]:.3f}" if n in PAPER_GENERALISATION else "-" for n in counts]
         lines.append("| paper (learned, eps 0.15) | " + " | ".join(paper) + " |")
-    return lines
+    learned = _learned_from({"meta": meta, "policies": table}, source)
+    return lines + (["", learned] if learned else [])
 
 
 def _yaml(path: Path) -> object:
@@ -299,6 +312,124 @@ def _training(run_dir: Path) -> list[str]:
     return [f"`{_command(run_dir, 'vpp-train')}`", "", *[f"- {k}: {v}" for k, v in rows.items() if v is not None]]
 
 
+def _spec(entry: str | Path) -> tuple[Path, list[str] | None]:
+    """A run argument: ``DIR`` (all its rows) or ``DIR::name,name`` (only the rows of those
+    policies: ``learned`` picks every learned variant; say, the baselines of an earlier run
+    beside a new checkpoint's learned rows).
+
+    Raises:
+        ValueError: naming the argument, when nothing follows ``::``.
+    """
+    text = str(entry)
+    path, sep, names = text.partition("::")
+    if not sep:
+        return Path(path), None
+    chosen = [n.strip() for n in names.split(",") if n.strip()]
+    if not chosen:
+        raise ValueError(f"results page: {text} names no policy after '::' (say {path}::rvp,random)")
+    return Path(path), chosen
+
+
+def _policy_name(label: str) -> str:
+    """The policy a row label is of: ``learned (eps 0.15), masked`` -> ``learned``."""
+    return label.split(" (")[0].split(",")[0]
+
+
+def _select(summary: dict, names: list[str] | None, run_dir: Path) -> dict:
+    """``summary`` with only the rows of the policies ``names`` (all where None).
+
+    Raises:
+        ValueError: naming the run, when it has no row of a named policy.
+    """
+    if names is None:
+        return summary
+    held = list(dict.fromkeys(_policy_name(label) for label in summary["policies"]))
+    missing = [n for n in names if n not in held]
+    if missing:
+        raise ValueError(f"results page: {run_dir} has no rows of {missing} (its policies: {held})")
+    rows = {label: s for label, s in summary["policies"].items() if _policy_name(label) in names}
+    return {**summary, "policies": rows}
+
+
+def _checkpoint_of(command: str) -> str | None:
+    """The ``checkpoint=`` value of a ``vpp-eval`` command line, if it has one."""
+    for word in shlex.split(command):
+        key, sep, value = word.partition("=")
+        if sep and key == "checkpoint" and value not in ("", "null"):
+            return value
+    return None
+
+
+def _learned_from(summary: dict, run_dir: Path) -> str | None:
+    """The line naming the checkpoint a run's learned rows came from (its frames and
+    training wall time), or None for a run without learned rows.
+
+    The figures are those ``vpp-eval`` recorded when it started (``meta.checkpoint``); a
+    run made before it recorded them is read from the checkpoint its command names.
+
+    Raises:
+        ValueError: naming the run, when it has learned rows but neither records nor
+            names their checkpoint.
+    """
+    if not any(_policy_name(label) == "learned" for label in summary["policies"]):
+        return None
+    meta = summary["meta"]
+    facts = meta.get("checkpoint")
+    if facts is None:
+        source = _checkpoint_of(meta.get("command", ""))
+        if source is None:
+            raise ValueError(f"results page: {run_dir} has learned rows but names no checkpoint they came from")
+        from vpp.pretrained import training_facts  # loads torch: only for an older run
+
+        path = Path(source)
+        facts = training_facts(source if source == "pretrained" or path.is_absolute() else ROOT / path)
+        facts["source"] = source
+    source = str(facts["source"])
+    if Path(source).is_absolute() and Path(source).is_relative_to(ROOT):
+        source = str(Path(source).relative_to(ROOT))
+    wall = float(facts.get("wall_s") or 0.0)
+    trained = f"{wall / 3600:.2f} h of training" if wall > 0 else "training wall time not recorded"
+    return f"*learned* rows: checkpoint `{source}`, {int(facts['frames']):,} frames, {trained}."
+
+
+def _coverage_plot(runs: list[tuple[Path, dict]], out: Path, name: str) -> str:
+    """Draw the coverage plot of exactly the rows of ``runs`` (merged or picked ones) from
+    their ``steps.csv``, as ``vpp-eval`` draws its own; its link.
+
+    Raises:
+        ValueError: naming the file, when a run has no ``steps.csv`` or lacks a row's steps.
+    """
+    import torch  # the plot's tensors: only when a plot is redrawn
+
+    from vpp.viz import plot_coverage_curves
+
+    keys = ("roi_observable", "occupied_observable")
+    curves: dict[str, dict[str, torch.Tensor]] = {}
+    for run_dir, summary in runs:
+        path = run_dir / "steps.csv"
+        if not path.is_file():
+            raise ValueError(
+                f"results page: {path} does not exist (the plot of joined or picked rows is drawn from it)"
+            )
+        wanted = set(summary["policies"])
+        values: dict[str, dict[int, list[list[float]]]] = {}
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                if row["policy"] in wanted:
+                    episodes = values.setdefault(row["policy"], {})
+                    episodes.setdefault(int(row["episode"]), []).append([float(row[k]) for k in keys])
+        for label in summary["policies"]:
+            if label not in values:
+                raise ValueError(f"results page: {path} has no steps of policy {label!r}")
+            steps = torch.tensor([values[label][e] for e in sorted(values[label])])  # (episodes, steps, 2)
+            curves[label] = {k: steps[..., i] for i, k in enumerate(keys)}
+    meta = runs[0][1]["meta"]
+    images = out.parent / "images" / "results"
+    images.mkdir(parents=True, exist_ok=True)
+    plot_coverage_curves(curves, images / name, title=f"{meta['episodes']} episodes of {meta['steps']} steps")
+    return f"images/results/{name}"
+
+
 def _merged(runs: list[tuple[Path, dict]]) -> dict:
     """One summary from several ``vpp-eval`` runs of the same episodes (say, a new
     checkpoint beside baselines run before): their policies in order, their commands
@@ -327,7 +458,8 @@ def _merged(runs: list[tuple[Path, dict]]) -> dict:
             source[label] = run_dir
         policies.update(summary["policies"])
         commands.append(_portable(summary["meta"].get("command", "vpp-eval"), run_dir))
-    return {"meta": {**first["meta"], "command": "`, `".join(commands)}, "policies": policies}
+    learned = [line for run_dir, summary in runs if (line := _learned_from(summary, run_dir))]
+    return {"meta": {**first["meta"], "command": "`, `".join(commands), "learned_from": learned}, "policies": policies}
 
 
 #: The fruit metrics of the arm table, in its column order (a subset of FRUIT_KEYS).
@@ -366,7 +498,7 @@ def _arm(summary: dict) -> list[str]:
     for label, s in summary["policies"].items():
         cells = [_arm_cell(s, k) for k in ARM_COLUMNS]
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {s['sim_time']:.0f} | {s['collisions']:.0f} |")
-    return lines + _masked_note(summary["policies"])
+    return lines + _notes(summary)
 
 
 def _copy_plot(source: Path, out: Path, name: str) -> str | None:
@@ -397,6 +529,15 @@ def _slug(task: str) -> str:
     return {PAPER_TASK: "paper_task", DEFAULT_TASK: "default_task"}.get(task, "custom_task")
 
 
+def _by_task(runs: list[tuple[Path, str, dict, list[str] | None]]) -> dict[str, list[tuple[Path, dict, bool]]]:
+    """Comparison runs grouped by task, in the order given: ``(run, its picked rows, whether
+    all its rows are shown)`` per run; the runs of one task are joined into one table."""
+    tasks: dict[str, list[tuple[Path, dict, bool]]] = {}
+    for run_dir, task, summary, names in runs:
+        tasks.setdefault(task, []).append((run_dir, _select(summary, names, run_dir), names is None))
+    return tasks
+
+
 def results_page(
     comparison: str | Path | Sequence[str | Path],
     study: str | Path | Sequence[str | Path] | None = None,
@@ -424,7 +565,7 @@ def results_page(
             the run and the path, when a command names an absolute path outside the project.
     """
     out = Path(out)
-    comparisons = [_run(c, "summary.json") for c in _paths(comparison)]
+    comparisons = _by_task([(*_run(path, "summary.json"), names) for path, names in map(_spec, _paths(comparison))])
     studies = [_run(s, "generalisation.json") for s in _paths(study)]
     trainings = [(t, _task(t)) for t in _paths(training)]
     lines = ["# Results", "", HEADER, ""]
@@ -436,9 +577,9 @@ def results_page(
             lines += [*_task_heading(task)[:2], *_training(run_dir), ""]
     body = []  # sections are built before anything is written: a refused run leaves no page
     body += ["## Policies on the same episodes (the paper's Fig. 6)", ""]
-    for run_dir, task, summary in comparisons:
-        body += [*_task_heading(task), *_comparison(summary, task, run_dir), ""]
-        body += [("plot", run_dir / "coverage.png", f"coverage_{_slug(task)}.png", task)]
+    for task, runs in comparisons.items():
+        body += [*_task_heading(task), *_comparison(_merged([(r, summary) for r, summary, _ in runs]), task), ""]
+        body += [("plot", runs, f"coverage_{_slug(task)}.png", task)]
     if studies:
         body += ["## Generalisation to other plant counts (the paper's Table I)", ""]
         for run_dir, task, table in studies:
@@ -453,8 +594,11 @@ def results_page(
         if isinstance(item, str):
             lines.append(item)
         elif item[0] == "plot":
-            _, source, name, task = item
-            link = _copy_plot(source, out, name)
+            _, runs, name, task = item
+            run_dir, whole = runs[0][0], len(runs) == 1 and runs[0][2]
+            # one run shown whole: its own plot; joined or picked rows: redrawn from their steps
+            shown = [(r, summary) for r, summary, _ in runs]
+            link = _copy_plot(run_dir / "coverage.png", out, name) if whole else _coverage_plot(shown, out, name)
             if link:
                 lines += [f"![Coverage against step for every policy on {task}, with 95 % bands]({link})", ""]
         else:
@@ -475,7 +619,10 @@ def results_page(
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Write the docs' Results page from vpp-eval run directories.")
     parser.add_argument(
-        "comparison", nargs="+", help="vpp-eval run directories, one per task (summary.json, coverage.png)"
+        "comparison",
+        nargs="+",
+        help="vpp-eval run directories (summary.json, coverage.png); several of one task make one table; "
+        "DIR::rvp,random shows only those policies' rows of DIR",
     )
     parser.add_argument("--study", nargs="+", help="vpp-eval plants=[...] run directories (generalisation.json)")
     parser.add_argument(

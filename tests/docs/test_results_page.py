@@ -194,6 +194,8 @@ def _arm_run(run: Path, labels: list[str], seed: int = 0, covered: float = 0.1) 
         "meta": {"episodes": 2, "steps": 5, "seed": seed, "command": f"vpp-eval env=arm policy={labels[0]}"},
         "policies": {label: figures for label in labels},
     }
+    if any(label.startswith("learned") for label in labels):  # vpp-eval records the checkpoint of learned rows
+        summary["meta"]["checkpoint"] = {"source": "outputs/runs/p3d/last.pt", "frames": 80000, "wall_s": 1800.0}
     run.mkdir()
     (run / "summary.json").write_text(json.dumps(summary))
     return run
@@ -207,6 +209,7 @@ def test_arm_runs_of_the_same_trials_are_joined_and_others_refused(tmp_path):
     assert "| rvp | 0.100" in arm and "| random | 0.100" in arm
     assert "| learned (eps 0.15) | 0.300" in arm and "| learned (eps 0.15), masked | 0.300" in arm
     assert "`vpp-eval env=arm policy=rvp`, `vpp-eval env=arm policy=learned (eps 0.15)`" in arm
+    assert "*learned* rows: checkpoint `outputs/runs/p3d/last.pt`, 80,000 frames, 0.50 h of training." in arm
     other = _arm_run(tmp_path / "other", ["greedy_gain"], seed=1)
     with pytest.raises(ValueError, match="ran other episodes"):
         results_page(tmp_path / "eval", arm=[old, other], out=tmp_path / "r.md")
@@ -229,3 +232,89 @@ def test_the_command_line_writes_the_page(tmp_path, capsys):
     text = out.read_text()
     assert text.startswith("# Results\n\n" + generator.HEADER)
     assert '!!! note "About these runs"\n    Two runs shared the cores.\n' in text
+
+
+def _with_rows(run: Path, labels: list[str], roi: float, checkpoint: dict | None = None) -> Path:
+    """Give a comparison run these rows, each with ``roi`` coverage, and a ``steps.csv`` of
+    2 episodes x 5 steps whose last step holds it (as vpp-eval writes them)."""
+    summary = json.loads((run / "summary.json").read_text())
+    row = summary["policies"]["random"] | {"roi_coverage": roi}
+    summary["policies"] = {label: row for label in labels}
+    if checkpoint is not None:
+        summary["meta"]["checkpoint"] = checkpoint
+    (run / "summary.json").write_text(json.dumps(summary))
+    lines = ["policy,episode,step,roi,occupied,roi_observable,occupied_observable"]
+    for label in labels:
+        lines += [f'"{label}",{e},{t},0,0,{roi * t / 5},{0.3 * t / 5}' for e in range(2) for t in range(1, 6)]
+    (run / "steps.csv").write_text("\n".join(lines) + "\n")
+    return run
+
+
+def test_runs_of_one_task_make_one_table_of_the_picked_rows_and_its_plot_shows_exactly_them(tmp_path, monkeypatch):
+    # the baselines of an earlier run beside a new checkpoint's learned rows
+    old = _with_rows(_comparison(tmp_path / "old"), ["learned (eps 0.15)", "random", "rvp"], roi=0.4)
+    trained = {"source": str(generator.ROOT / "outputs" / "runs" / "abs" / "checkpoints" / "last.pt")}
+    trained |= {"frames": 450000, "episodes": 1500, "wall_s": 3 * 3600.0}
+    new = _with_rows(
+        _comparison(tmp_path / "new", command="vpp-eval policy=learned"), ["learned (eps 0.15)"], 0.9, trained
+    )
+    import vpp.viz
+
+    drawn = {}
+    real = vpp.viz.plot_coverage_curves
+
+    def spy(curves, path=None, title=None):
+        drawn.update({label: by_key["roi_observable"] for label, by_key in curves.items()})
+        return real(curves, path, title)
+
+    monkeypatch.setattr(vpp.viz, "plot_coverage_curves", spy)
+    out = tmp_path / "site" / "results.md"
+    text = results_page([f"{old}::random,rvp", new], out=out).read_text()
+    table = text.split("### On the default task")[1]
+    assert table.count("### ") == 0 and "| random | 0.400" in table and "| rvp | 0.400" in table
+    assert "| learned (eps 0.15) | 0.900" in table and "| learned (eps 0.15) | 0.400" not in table
+    assert "`vpp-eval policy=random`, `vpp-eval policy=learned`" in table
+    assert (
+        "*learned* rows: checkpoint `outputs/runs/abs/checkpoints/last.pt`, 450,000 frames, 3.00 h of training."
+        in table
+    )
+    # the plot is redrawn from the steps of the table's rows only, the new checkpoint's curve among them
+    assert list(drawn) == ["random", "rvp", "learned (eps 0.15)"]
+    assert drawn["learned (eps 0.15)"].shape == (2, 5) and float(drawn["learned (eps 0.15)"][0, -1]) == pytest.approx(
+        0.9
+    )
+    assert (out.parent / "images" / "results" / "coverage_default_task.png").stat().st_size > 5_000
+
+
+def test_learned_rows_of_a_run_that_recorded_no_checkpoint_are_named_from_its_command(tmp_path):
+    # runs made before vpp-eval recorded meta.checkpoint: the checkpoint their command names
+    run = _with_rows(
+        _comparison(tmp_path / "eval", command="vpp-eval policy=learned checkpoint=pretrained"), ["learned"], 0.5
+    )
+    from vpp.pretrained import read_policy
+
+    frames = read_policy()["trained"]["frames"]
+    text = results_page(run, out=tmp_path / "r.md").read_text()
+    assert f"*learned* rows: checkpoint `pretrained`, {frames:,} frames, " in text
+    silent = _with_rows(_comparison(tmp_path / "silent", command="vpp-eval policy=learned"), ["learned"], 0.5)
+    with pytest.raises(ValueError, match="has learned rows but names no checkpoint"):
+        results_page(silent, out=tmp_path / "r2.md")
+
+
+@pytest.mark.parametrize(
+    ("pick", "message"),
+    [("::greedy_gain", r"has no rows of \['greedy_gain'\] \(its policies: \['random'\]\)"), ("::", "names no policy")],
+    ids=["absent policy", "nothing picked"],
+)
+def test_a_bad_pick_of_rows_is_refused_naming_the_run(tmp_path, pick, message):
+    run = _comparison(tmp_path / "eval")
+    with pytest.raises(ValueError, match=message) as error:
+        results_page(f"{run}{pick}", out=tmp_path / "r.md")
+    assert str(run) in str(error.value) and not (tmp_path / "r.md").exists()
+
+
+def test_two_runs_of_one_task_with_a_row_of_the_same_label_are_refused(tmp_path):
+    first, second = _comparison(tmp_path / "first"), _comparison(tmp_path / "second")
+    with pytest.raises(ValueError, match=r"policy 'random' is in both"):
+        results_page([first, second], out=tmp_path / "r.md")
+    assert not (tmp_path / "r.md").exists()
