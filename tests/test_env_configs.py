@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 from hydra import compose, initialize_config_module
@@ -109,3 +111,37 @@ def test_paper_task_preset_builds_the_env(monkeypatch, vg07_6):
     scene = base.sampler.draw(torch.Generator().manual_seed(0)).scene
     assert [p.name for p in scene.plants] == ["VG07_6", "VG07_6_more_occ", "VG07_6_no_fruits", "VG07_6_one_fruit"]
     env.rollout(3)
+
+
+# -- the arm experiment's setting in the P3D env: experiment=arm_p3d --------------------------
+
+
+def test_arm_p3d_preset_builds_the_p3d_env_in_the_arms_setting():
+    # the arm's numbers (conf/env/arm.yaml, vpp.envs.arm.ArmConfig) in the P3D env
+    from vpp.envs.arm import ArmConfig
+    from vpp.envs.reach import ArmReach
+
+    cfg = _train_cfg("experiment=arm_p3d", "env.num_envs=1", "scene.resolution=0.04")
+    arm = ArmConfig()
+    env = env_from_config(cfg)
+    base = env.base_env
+    assert base.reach == ArmReach.about(arm)
+    assert (base.actions.move_step, base.actions.pitch_limit) == pytest.approx((arm.move_step, math.radians(80)))
+    assert base.clock.budget == arm.time_budget and cfg.env.max_steps * base.clock.turn_s > arm.time_budget
+    assert (base.pinhole.width, base.pinhole.height, base.pinhole.max_range) == (*arm.image, arm.max_range)
+    assert base.pinhole.h_fov_deg == pytest.approx(arm.camera.h_fov_deg, abs=0.01)
+    assert base.belief_mode == "probabilistic"
+    assert tuple(cfg.scene.world_size) == arm.world_size
+    offsets = [c - pole for xy in cfg.scene.positions for c, pole in zip(xy, arm.pole, strict=True)]
+    assert offsets == pytest.approx([c for o in arm.plant_offsets for c in o])
+    assert cfg.agent == _train_cfg("experiment=fast").agent  # experiment=fast's learner
+    td = env.rollout(3)
+    assert td["next", "sim_time"].shape == (1, 3, 1)
+    # the network reads what the arm env gives it: a policy trained here runs there
+    arm_env = env_from_config(
+        _train_cfg("env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "env.num_envs=1")
+    )
+    for key in ("observation_map", "pose_history"):
+        assert env.observation_spec[key].shape == arm_env.observation_spec[key].shape, key
+    assert env.action_spec.space.n == arm_env.action_spec.space.n
+    arm_env.close()

@@ -120,6 +120,33 @@ def test_init_from_a_network_of_other_inputs_fails_at_start_naming_them(tmp_path
     assert not (tmp_path / "tune" / "checkpoints").exists()
 
 
+#: The arm env at a coarse 4 cm with a 16 x 12 camera, with its exact action mask.
+ARM = ("env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "env.arm.action_mask=true", "env.num_envs=1")
+
+
+def test_a_policy_trained_in_the_arms_setting_is_fine_tuned_in_the_arm_env(tmp_path):
+    # P3D in the arm's setting (env=p3d_arm scene=arm sensor=arm), then vpp-train env=arm init_from=...
+    arm_setting = ("env=p3d_arm", "scene=arm", "sensor=arm", "scene.resolution=0.04", "sensor.camera.width=16")
+    arm_setting += ("sensor.camera.height=12", "env.num_envs=2")
+    init = _saved_run(tmp_path / "p3d_arm", *arm_setting, "train.total_frames=40", "eval.steps=3")
+    expected = _online_weights(torch.load(init, weights_only=False))
+    summary = run(
+        _cfg(*ARM, f"init_from={init}", "train.total_frames=8", "eval.episodes=1", "eval.steps=3"), tmp_path / "arm"
+    )
+    assert summary["frames"] == 8 and set(summary["evaluation"]["final_coverage"]) >= {"learned (greedy)"}
+    tuned = torch.load(tmp_path / "arm" / "checkpoints" / "last.pt", weights_only=False)
+    for weights in (_online_weights(tuned), _target_weights(tuned)):  # before replay_start: the source's
+        for key, value in expected.items():
+            torch.testing.assert_close(weights[key], value)
+
+
+def test_masked_training_in_the_arm_env_needs_its_mask_and_says_so(tmp_path):
+    unmasked_arm = tuple(o for o in ARM if o != "env.arm.action_mask=true")
+    with pytest.raises(ValueError, match=r"agent\.action_mask=true needs the arm env's action_mask: set env\.arm"):
+        run(_cfg(*unmasked_arm, "agent.action_mask=true"), tmp_path)
+    assert not (tmp_path / "checkpoints").exists()
+
+
 def test_smoke_multirun_runs_each_job(tmp_path):
     sweep = tmp_path / "sweep"
     overrides = ["experiment=smoke", "train.total_frames=40", "eval.steps=4", f"hydra.sweep.dir={sweep}"]

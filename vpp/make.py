@@ -36,6 +36,7 @@ from torchrl.envs import (
 
 from vpp.envs.actions import ActionSet
 from vpp.envs.p3d import P3DEnv
+from vpp.envs.reach import ArmReach, MoveClock
 from vpp.models import build_qnet
 from vpp.scene.layout import SceneConfig
 from vpp.sensor.camera import PinholeCamera
@@ -115,6 +116,17 @@ def _actions(actions: ActionSet | Mapping[str, Any] | None) -> ActionSet:
         raise ValueError(f"make_env: bad actions config {fields}: {error}") from error
 
 
+def _optional(cls: type, value: Any, what: str) -> Any:
+    """``value`` as a ``cls`` (one, its fields as a mapping, or None), naming ``what`` on bad fields."""
+    if value is None or isinstance(value, cls):
+        return value
+    fields = _plain(value, what)
+    try:
+        return cls(**fields)
+    except TypeError as error:
+        raise ValueError(f"make_env: bad {what} config {fields}: {error}") from error
+
+
 def make_env(
     num_envs: int = 1,
     device: torch.device | str = "cpu",
@@ -134,6 +146,8 @@ def make_env(
     backtrack_mask: bool = False,
     observation_map: Mapping[str, Any] | None = None,
     visit_map: Mapping[str, Any] | None = None,
+    reach: ArmReach | Mapping[str, Any] | None = None,
+    clock: MoveClock | Mapping[str, Any] | None = None,
 ) -> TransformedEnv:
     """The P3D environment with the paper's observations and reward, as TorchRL transforms.
 
@@ -160,6 +174,10 @@ def make_env(
             (:class:`~vpp.transforms.BacktrackMask`); not in the paper.
         observation_map: :class:`~vpp.transforms.ObservationMap` arguments.
         visit_map: :class:`~vpp.transforms.VisitMap` arguments.
+        reach: :class:`~vpp.envs.reach.ArmReach` fields: keep the camera in a robot arm's
+            envelope (``conf/env/p3d_arm.yaml``); ``None``: the whole workspace.
+        clock: :class:`~vpp.envs.reach.MoveClock` fields: seconds per executed action and
+            the episode's time budget (``sim_time``); ``None``: no clock.
 
     Transform order: the backtrack mask (with ``backtrack_mask``), observation map (reads
     the belief), drop the belief, pose history, visit map, reward, then TorchRL's
@@ -179,6 +197,8 @@ def make_env(
         workspace_margin=workspace_margin,
         device=device,
         seed=seed,
+        reach=_optional(ArmReach, reach, "reach"),
+        clock=_optional(MoveClock, clock, "clock"),
     )
     return _transformed(
         base, reward, max_steps, pose_history, pose_absolute, backtrack_mask, observation_map, visit_map

@@ -52,10 +52,19 @@ def _dataclass(cls, fields, group: str):
 
 def validate(cfg: DictConfig) -> None:
     """Checks across groups that no single group can make, each naming its keys."""
-    move = float(cfg.env.actions.move_step)
-    camera_range = float(cfg.sensor.camera.max_range)
+    if cfg.env.get("type", "p3d") == "arm":  # the arm env's steps and camera are its own (env.arm)
+        move, camera_range = float(cfg.env.arm.move_step), float(cfg.env.arm.max_range)
+        keys = ("env.arm.max_range", "env.arm.move_step")
+    else:
+        move, camera_range = float(cfg.env.actions.move_step), float(cfg.sensor.camera.max_range)
+        keys = ("sensor.camera.max_range", "env.actions.move_step")
     if camera_range <= move:
-        raise ValueError(f"sensor.camera.max_range ({camera_range} m) must exceed env.actions.move_step ({move} m)")
+        raise ValueError(f"{keys[0]} ({camera_range} m) must exceed {keys[1]} ({move} m)")
+    if cfg.env.get("type", "p3d") == "arm" and cfg.agent.get("action_mask") and not cfg.env.arm.action_mask:
+        raise ValueError(
+            "agent.action_mask=true needs the arm env's action_mask: set env.arm.action_mask=true (the exact mask, "
+            "about 5 ms per action per step) or agent.action_mask=false"
+        )
     if int(cfg.env.num_envs) < 1:
         raise ValueError(f"env.num_envs must be >= 1, got {cfg.env.num_envs}")
     if int(cfg.eval.episodes) < 1 or int(cfg.eval.steps) < 1:

@@ -50,7 +50,10 @@ def _check_scene(scene: Scene, config: SceneConfig) -> None:
         assert p.box_max[1] <= config.world_size[1] - config.wall_margin + 1e-9
         assert p.box_max[2] <= config.world_size[2] + 1e-9
         for q in scene.plants[:i]:
-            if config.placement == "spaced":
+            if config.placement == "fixed":  # at their positions: boxes apart
+                overlap = [p.box_min[k] < q.box_max[k] and q.box_min[k] < p.box_max[k] for k in (0, 1)]
+                assert not all(overlap)
+            elif config.placement == "spaced":
                 assert _footprint_gap(p, q) >= config.min_spacing - 1e-9
             else:  # the reference's rule: lower corners apart, boxes may overlap
                 corners = math.hypot(p.box_min[0] - q.box_min[0], p.box_min[1] - q.box_min[1])
@@ -278,6 +281,46 @@ def test_bad_placement_or_draw_raise() -> None:
         SceneConfig(placement="grid")
     with pytest.raises(ValueError, match="plant_draw"):
         SceneConfig(plant_draw="each")
+
+
+#: The arm experiment's plant centres around its pole at (1.2, 1.2) (conf/scene/arm.yaml).
+ARM_POSITIONS = ((1.8, 1.8), (0.6, 0.6), (1.8, 0.6), (0.6, 1.8))
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_fixed_placement_centres_each_drawn_plant_on_its_position(seed: int) -> None:
+    config = _config(world_size=(2.4, 2.4, 1.4), placement="fixed", positions=ARM_POSITIONS, wall_margin=0.0)
+    scene = make_scene(config, seed)
+    _check_scene(scene, config)
+    for plant, (x, y) in zip(scene.plants, ARM_POSITIONS, strict=True):
+        centre = [(lo + hi) / 2 for lo, hi in zip(plant.box_min[:2], plant.box_max[:2], strict=True)]
+        assert centre == pytest.approx([x, y], abs=RES / 2 + 1e-9)
+    assert torch.equal(layout_boxes(config, seed), scene.collision_boxes)
+    # other plants on other seeds, at the same places
+    assert not torch.equal(make_scene(config, seed + 1).ground_truth.labels, scene.ground_truth.labels)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"placement": "fixed"}, "positions goes with placement='fixed'"),
+        ({"positions": ARM_POSITIONS}, "positions goes with placement='fixed'"),
+        ({"placement": "fixed", "positions": ARM_POSITIONS[:3]}, "one \\(x, y\\) per plant: num_plants=4, got 3"),
+    ],
+    ids=["no positions", "positions without fixed", "too few"],
+)
+def test_bad_fixed_placements_raise_naming_the_values(overrides: dict, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        _config(world_size=(2.4, 2.4, 1.4), **overrides)
+
+
+def test_fixed_plants_that_leave_the_world_or_overlap_raise_naming_the_plant() -> None:
+    outside = _config(world_size=(2.4, 2.4, 1.4), num_plants=1, placement="fixed", positions=[(2.35, 1.2)])
+    with pytest.raises(ValueError, match=r"plant 0 at \(2\.35, 1\.2\) m does not fit in the world"):
+        make_scene(outside, 0)
+    overlap = _config(world_size=(2.4, 2.4, 1.4), num_plants=2, placement="fixed", positions=[(1.2, 1.2), (1.3, 1.2)])
+    with pytest.raises(ValueError, match=r"plant 1 at \(1\.3, 1\.2\) m overlaps another plant's box"):
+        make_scene(overlap, 0)
 
 
 def test_a_cell_fruit_in_two_plants_counts_once_for_the_later() -> None:

@@ -16,6 +16,12 @@ A reset (all environments, or those flagged in ``"_reset"``) draws a scene from 
 every plant box looking level in a random yaw, and takes the first frame, so the first
 observation already shows what the camera sees.
 
+With ``reach`` (an :class:`~vpp.envs.reach.ArmReach`) the camera keeps to the poses an arm
+on a pole holds: a move or turn out of that envelope is refused like a move into a wall,
+and episodes start inside it. With ``clock`` (a :class:`~vpp.envs.reach.MoveClock`) each
+executed action costs simulated seconds, written as ``sim_time``, and an episode is
+truncated at the clock's budget, as in the arm env (``env=p3d_arm`` sets both).
+
 >>> from vpp.scene import SceneConfig
 >>> env = P3DEnv(num_envs=2, scene=SceneConfig(world_size=(1.5, 1.5, 1.0), resolution=0.05, num_plants=1), seed=0)
 >>> td = env.rollout(3)
@@ -28,10 +34,12 @@ from __future__ import annotations
 import math
 
 import torch
+from torchrl.data import TensorSpec, Unbounded
 
 from vpp.envs.actions import ActionSet
 from vpp.envs.base import TargetCells, ViewPlanningEnvBase
-from vpp.envs.keys import COVERAGE_KEYS
+from vpp.envs.keys import COVERAGE_KEYS, KEYS
+from vpp.envs.reach import ArmReach, MoveClock
 from vpp.envs.scenes import EpisodeScene, SceneSampler
 from vpp.scene.layout import Scene, SceneConfig
 from vpp.sensor.camera import PinholeCamera
@@ -62,6 +70,10 @@ class P3DEnv(ViewPlanningEnvBase):
         observability: how the observable cells are found.
         workspace_margin: the camera keeps this far (m) from the world's walls, floor and
             ceiling; a move that would come closer is refused.
+        reach: keep the camera in a robot arm's envelope (refused otherwise); ``None``:
+            anywhere in the workspace.
+        clock: simulated seconds per executed action, and the episode's time budget
+            (``sim_time``, truncation); ``None``: no clock.
         device: where the beliefs, poses and outputs live.
         seed: seeds scenes, start poses and depth noise. :meth:`set_seed` later reseeds
             only the draws (which scene of the pool, fresh scenes, start poses, noise):
@@ -83,6 +95,8 @@ class P3DEnv(ViewPlanningEnvBase):
         workspace_margin: float = 0.05,
         device: torch.device | str = "cpu",
         seed: int | None = 0,
+        reach: ArmReach | None = None,
+        clock: MoveClock | None = None,
     ) -> None:
         scene_config = scene or SceneConfig()
         # The grid make_scene builds for this config.
@@ -110,7 +124,14 @@ class P3DEnv(ViewPlanningEnvBase):
         upper = torch.tensor(self.geometry.upper, dtype=torch.float64) - self.workspace_margin
         if not bool((lower < upper).all()):
             raise ValueError(f"workspace_margin {workspace_margin} m leaves no room in a world of {self.geometry.size}")
+        self.reach, self.clock = reach, clock
+        if reach is not None:  # the workspace box is the envelope's, within the world's
+            envelope = reach.bounds()
+            lower, upper = torch.maximum(lower, envelope[0]), torch.minimum(upper, envelope[1])
+            if not bool((lower < upper).all()):
+                raise ValueError(f"the arm's envelope {reach} lies outside the world of {self.geometry.size}")
         self._lower, self._upper = lower.to(self.device), upper.to(self.device)
+        self.elapsed = torch.zeros(num_envs, 1, dtype=torch.float64, device=self.device)
 
         B = num_envs
         self.belief = BeliefMap(self.geometry, B, mode=belief_mode, device=self.device)
@@ -154,6 +175,7 @@ class P3DEnv(ViewPlanningEnvBase):
             [TargetCells(e.roi, e.occupied, e.roi_is_observable, e.occupied_is_observable) for e in self._episodes]  # type: ignore[union-attr]
         )
         self.pose[rows] = self._start_poses(rows)
+        self.elapsed[rows] = 0.0
         self._frame(rows)
 
     def _mask(self, rows: torch.Tensor) -> torch.Tensor:
@@ -172,35 +194,55 @@ class P3DEnv(ViewPlanningEnvBase):
         return out.to(self.device)
 
     def _start_poses(self, rows: torch.Tensor) -> torch.Tensor:
-        """Uniform positions in the workspace outside every plant box; level, random yaw."""
+        """Uniform positions in the workspace outside every plant box (and in the arm's
+        envelope, with ``reach``); level, random yaw (within the envelope's heading limit
+        of outward, with ``reach``)."""
         lower, upper = self._lower.cpu(), self._upper.cpu()
         boxes = self._boxes[rows].cpu()
         out = torch.zeros(rows.numel(), 6, dtype=torch.float64)
         for i in range(rows.numel()):
             for _attempt in range(10_000):
                 p = lower + torch.rand(3, generator=self._generator, dtype=torch.float64) * (upper - lower)
-                if not ((p >= boxes[i, :, 0]) & (p <= boxes[i, :, 1])).all(-1).any():
+                free = not ((p >= boxes[i, :, 0]) & (p <= boxes[i, :, 1])).all(-1).any()
+                if free and (self.reach is None or bool(self.reach.holds(p[None])[0])):
                     break
             else:
                 raise ValueError("no free start position found: the plant boxes fill the workspace")
             out[i, :3] = p
-            out[i, 3] = (torch.rand((), generator=self._generator, dtype=torch.float64) * 2 - 1) * math.pi
+            turn = (torch.rand((), generator=self._generator, dtype=torch.float64) * 2 - 1) * math.pi
+            if self.reach is None:
+                out[i, 3] = turn
+            else:  # a heading the arm holds: within its limit of outward
+                outward = math.atan2(float(p[1]) - self.reach.pole[1], float(p[0]) - self.reach.pole[0])
+                limit = math.radians(self.reach.max_yaw_deg)
+                out[i, 3] = math.remainder(outward + float(turn) / math.pi * limit, 2 * math.pi)
         return out.to(self.device)
 
     # ------------------------------------------------------------------ moving and sensing
     def _move(self, action: torch.Tensor) -> torch.Tensor:
         candidate = self.actions.apply(self.pose, action)
-        blocked = self.actions.is_move(action) & ~self.move_allowed(candidate[:, :3])
+        is_move = self.actions.is_move(action)
+        blocked = is_move & ~self.move_allowed(candidate[:, :3])
+        changes = (candidate != self.pose).any(-1)
+        if self.reach is not None:  # a turn (or a move) the arm cannot hold: refused too
+            blocked |= changes & ~self.reach.faces_outward(candidate)
+        if self.clock is not None:  # an executed action costs its seconds; a refused one none
+            seconds = self.clock.seconds(is_move).to(self.device)
+            self.elapsed += torch.where(changes & ~blocked, seconds, torch.zeros_like(seconds)).unsqueeze(-1)
         self.pose = torch.where(blocked.unsqueeze(-1), self.pose, candidate)
         return blocked
 
     def move_allowed(self, position: torch.Tensor, env_index: torch.Tensor | None = None) -> torch.Tensor:
-        """Whether camera positions ``(K, 3)`` lie in the workspace and outside every plant
-        box of their environment (``env_index`` ``(K,)``, default: one row per env)."""
+        """Whether camera positions ``(K, 3)`` lie in the workspace (and the arm's
+        envelope, with ``reach``) and outside every plant box of their environment
+        (``env_index`` ``(K,)``, default: one row per env). The envelope's heading limit
+        is a property of a pose, not a position: :meth:`executable_actions` and the
+        step apply it."""
         boxes = self._boxes if env_index is None else self._boxes[env_index]
         inside = ((position >= self._lower) & (position <= self._upper)).all(-1)
         in_box = ((position[:, None] >= boxes[:, :, 0]) & (position[:, None] <= boxes[:, :, 1])).all(-1)
-        return inside & ~in_box.any(-1)
+        allowed = inside & ~in_box.any(-1)
+        return allowed & self.reach.holds(position) if self.reach is not None else allowed
 
     def executable_actions(self) -> torch.Tensor:
         """``(B, A)`` bool: which actions would change the camera pose from here.
@@ -210,7 +252,27 @@ class P3DEnv(ViewPlanningEnvBase):
         where it is, which is how a greedy policy gets stuck. A yaw turn always
         changes the pose, so every row allows something.
         """
-        return self.actions.changes_pose(self.pose, self.move_allowed)
+        allowed = self.actions.changes_pose(self.pose, self.move_allowed)
+        if self.reach is None:
+            return allowed
+        B, A = allowed.shape  # and the envelope's heading limit, for turns and moves alike
+        every = torch.arange(A, device=self.pose.device).repeat(B)
+        candidate = self.actions.apply(self.pose.repeat_interleave(A, 0), every)
+        return allowed & self.reach.faces_outward(candidate).reshape(B, A)
+
+    # ------------------------------------------------------------------ the clock
+    def _extra_specs(self) -> dict[str, TensorSpec]:
+        if self.clock is None:
+            return {}
+        return {KEYS.sim_time: Unbounded(shape=(*self.batch_size, 1), dtype=torch.float32, device=self.device)}
+
+    def _extra_outputs(self) -> dict[str, torch.Tensor]:
+        return {} if self.clock is None else {KEYS.sim_time: self.elapsed.float()}
+
+    def _truncated(self) -> torch.Tensor:
+        if self.clock is None:
+            return super()._truncated()
+        return self.elapsed >= self.clock.budget
 
     def _sense(self, belief: BeliefMap, rows: torch.Tensor) -> torch.Tensor:
         """One depth frame per env of ``rows`` into ``belief``; the new-cell counts."""

@@ -22,6 +22,10 @@ reference does (swap x/y, flip x, flip y; optionally a yaw rotation), and places
   1,000 draws). Overlapping plants are merged: a cell takes the higher label of the two
   (the reference pastes each box whole, so a later box's air erases the earlier plant's
   cells inside it).
+- ``"fixed"``: plant ``k`` (drawn and transformed as above) stands with its box centred
+  on ``positions[k]``, in metres: the arm experiment's four plants around its pole, say,
+  with other plants every episode. A box that leaves the world or overlaps another
+  raises :class:`ValueError` naming the plant.
 
 Procedural plants come from a cache (:func:`~vpp.scene.plants.cached_plant`): each
 source has ``plant_variants`` seeds, generated on first use, so assembling a scene costs
@@ -63,7 +67,7 @@ __all__ = [
 #: Where a scene's plants come from: a preset or VG07_6 variant name, procedural parameters, or a template.
 PlantSource = str | PlantParams | PlantTemplate
 #: How plants are placed: footprints ``min_spacing`` apart, or the reference's rule (see the module docs).
-PLACEMENTS = ("spaced", "reference")
+PLACEMENTS = ("spaced", "reference", "fixed")
 #: How each plant's source is chosen: at random with ``plant_weights``, or the sources in turn.
 PLANT_DRAWS = ("random", "cycle")
 
@@ -80,8 +84,10 @@ class SceneConfig:
             footprints (``placement="spaced"``) or between their boxes' lower corners
             (``"reference"``).
         wall_margin: least distance between a plant's box and the world's side walls.
-        placement: ``"spaced"`` or ``"reference"`` (the reference implementation's rule,
-            boxes may overlap; see the module docs).
+        placement: ``"spaced"``, ``"reference"`` (the reference implementation's rule,
+            boxes may overlap) or ``"fixed"`` (at ``positions``); see the module docs.
+        positions: ``placement="fixed"``: each plant's box centre ``(x, y)`` in metres, one
+            per plant (``num_plants`` entries).
         random_flip: mirror each plant in x and in y, each with probability 1/2.
         random_swap: exchange each plant's x and y axes with probability 1/2.
         random_yaw: rotate each plant about z by a uniform angle (re-sampled cells).
@@ -121,6 +127,7 @@ class SceneConfig:
     placement: str = "spaced"
     plant_draw: str = "random"
     plant_data: str | None = None
+    positions: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         # Accept lists (from a notebook or a config file) but store tuples.
@@ -146,6 +153,18 @@ class SceneConfig:
             )
         if not plants:
             raise ValueError("SceneConfig.plants must name at least one plant source")
+        if self.positions is not None:
+            object.__setattr__(self, "positions", tuple((float(x), float(y)) for x, y in self.positions))
+        if (self.placement == "fixed") != (self.positions is not None):
+            raise ValueError(
+                "SceneConfig.positions goes with placement='fixed' (and it needs them): "
+                f"got placement={self.placement!r}, positions={self.positions!r}"
+            )
+        if self.positions is not None and len(self.positions) != self.num_plants:
+            raise ValueError(
+                f"SceneConfig.positions must hold one (x, y) per plant: num_plants={self.num_plants}, "
+                f"got {len(self.positions)} positions"
+            )
         for source in plants:
             if isinstance(source, str) and is_vg07_6_variant(source):
                 continue
@@ -268,6 +287,8 @@ def _layout(
     draw = _Drawer(config, sources, probabilities, generator)
     if config.placement == "reference":
         return geometry, _reference_layout(config, geometry, draw)
+    if config.placement == "fixed":
+        return geometry, _fixed_layout(config, geometry, draw)
     for _attempt in range(config.max_attempts):
         placed = _try_layout(config, geometry, draw)
         if placed is not None:
@@ -299,24 +320,14 @@ def place_plants(
     (2, True)
     """
     geometry = GridGeometry.from_bounds((0.0, 0.0, 0.0), world_size, resolution)
-    placed: list[tuple[_Draw, tuple[int, int]]] = []
-    taken = torch.zeros(geometry.shape[:2], dtype=torch.bool)
-    for index, (template, (x, y)) in enumerate(placements):
+    for index, (template, _) in enumerate(placements):
         if not math.isclose(template.grid.geometry.resolution, resolution):
             raise ValueError(
                 f"place_plants: plant {index} has resolution {template.grid.geometry.resolution}, "
                 f"the world {resolution}"
             )
-        w, d, h = template.shape
-        x0, y0 = round(x / resolution - w / 2), round(y / resolution - d / 2)
-        if x0 < 0 or y0 < 0 or x0 + w > geometry.shape[0] or y0 + d > geometry.shape[1] or h > geometry.shape[2]:
-            raise ValueError(
-                f"place_plants: plant {index} at ({x}, {y}) m does not fit in the world {tuple(world_size)} m"
-            )
-        if bool(taken[x0 : x0 + w, y0 : y0 + d].any()):
-            raise ValueError(f"place_plants: plant {index} at ({x}, {y}) m overlaps another plant's box")
-        taken[x0 : x0 + w, y0 : y0 + d] = True
-        placed.append((_Draw(template, False, False, False, 0.0), (x0, y0)))
+    untransformed = [(_Draw(template, False, False, False, 0.0), xy) for template, xy in placements]
+    placed = _at_positions(untransformed, geometry, "place_plants")
     return _assemble(geometry, placed, int(seed))
 
 
@@ -470,6 +481,33 @@ def _reference_layout(
         choices = torch.nonzero(valid) if bool(valid.any()) else torch.nonzero(torch.ones_like(valid))
         i, j = choices[int(torch.randint(len(choices), (1,), generator=draw.generator))].tolist()
         placed.append((d, (int(xs[i]), int(ys[j]))))
+    return placed
+
+
+def _fixed_layout(config: SceneConfig, geometry: GridGeometry, draw: _Drawer) -> list[tuple[_Draw, tuple[int, int]]]:
+    """Plant ``k`` with its box centred on ``config.positions[k]``; boxes may not overlap."""
+    assert config.positions is not None
+    return _at_positions([(draw(k), xy) for k, xy in enumerate(config.positions)], geometry, "make_scene")
+
+
+def _at_positions(
+    plants: Sequence[tuple[_Draw, tuple[float, float]]], geometry: GridGeometry, caller: str
+) -> list[tuple[_Draw, tuple[int, int]]]:
+    """Each drawn plant with its box centred on its ``(x, y)`` (metres): the boxes' lower
+    corners in cells. Raises naming the plant whose box leaves the world or overlaps another."""
+    resolution = geometry.resolution
+    placed: list[tuple[_Draw, tuple[int, int]]] = []
+    taken = torch.zeros(geometry.shape[:2], dtype=torch.bool)
+    for index, (d, (x, y)) in enumerate(plants):
+        w, dp, h = d.template.shape
+        x0, y0 = round(x / resolution - w / 2), round(y / resolution - dp / 2)
+        if x0 < 0 or y0 < 0 or x0 + w > geometry.shape[0] or y0 + dp > geometry.shape[1] or h > geometry.shape[2]:
+            size = tuple(round(n * resolution, 6) for n in geometry.shape)
+            raise ValueError(f"{caller}: plant {index} at ({x}, {y}) m does not fit in the world {size} m")
+        if bool(taken[x0 : x0 + w, y0 : y0 + dp].any()):
+            raise ValueError(f"{caller}: plant {index} at ({x}, {y}) m overlaps another plant's box")
+        taken[x0 : x0 + w, y0 : y0 + dp] = True
+        placed.append((d, (x0, y0)))
     return placed
 
 
