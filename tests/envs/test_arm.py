@@ -175,6 +175,10 @@ def test_specs_and_the_shared_transforms():
     assert bool(td["next", "truncated"][0, -1])  # the step budget
     clock = td["next", "sim_time"].reshape(-1)
     assert (clock.diff() >= 0).all()
+    # each step's seconds, 0 for a refused move, add up to the clock
+    seconds = td["next", "move_time"].reshape(-1)
+    torch.testing.assert_close(seconds.cumsum(0), clock)
+    assert (seconds[td["next", "collision"].reshape(-1)] == 0).all()
     env.close()
 
 

@@ -139,13 +139,14 @@ def test_the_clock_counts_each_executed_action_and_ends_the_episode_at_its_budge
     assert float(td["sim_time"]) == 0.0
     env.pose[:] = torch.tensor([[1.8, 1.2, REACH.shoulder[2], 0.0, 0.0, 0.0]], dtype=torch.float64)
     out = _step(env, ACTIONS.names.index("yaw_right"))
-    assert float(out["sim_time"]) == pytest.approx(0.125)
+    assert float(out["sim_time"]) == pytest.approx(0.125) and float(out["move_time"]) == pytest.approx(0.125)
     out = _step(env, ACTIONS.names.index("up"))
-    assert float(out["sim_time"]) == pytest.approx(0.375)
+    assert float(out["sim_time"]) == pytest.approx(0.375) and float(out["move_time"]) == pytest.approx(0.25)
     # a refused action costs nothing: turning back towards the pole past the limit
     env.pose[:] = torch.tensor([[1.8, 1.2, REACH.shoulder[2], math.pi / 2, 0.0, 0.0]], dtype=torch.float64)
     out = _step(env, ACTIONS.names.index("yaw_left"))
     assert bool(out["collision"]) and float(out["sim_time"]) == pytest.approx(0.375)
+    assert float(out["move_time"]) == 0.0
     assert not bool(out["truncated"])
     for _ in range(4):  # 0.375 + 0.625 s of turns: the budget is spent
         out = _step(env, ACTIONS.names.index("yaw_right"))
@@ -157,3 +158,13 @@ def test_the_clock_counts_each_executed_action_and_ends_the_episode_at_its_budge
 
 def test_without_a_clock_there_is_no_sim_time():
     assert "sim_time" not in _env().observation_spec
+
+
+def test_the_time_reward_term_charges_the_seconds_of_motion():
+    clock = MoveClock(move_s=0.25, turn_s=0.125)
+    env = vpp.make_env(scene=SCENE, reach=REACH, clock=clock, reward={"terms": {"time": -4.0}}, max_steps=10)
+    for action in ("yaw_right", "up"):
+        out = env.step(env.reset().set("action", torch.tensor([ACTIONS.names.index(action)])))["next"]
+        seconds = 0.0 if bool(out["collision"]) else (0.125 if action == "yaw_right" else 0.25)
+        assert float(out["move_time"]) == pytest.approx(seconds)
+        assert float(out["reward"]) == pytest.approx(-4.0 * seconds) == float(out["reward_terms", "time"])

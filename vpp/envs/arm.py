@@ -220,6 +220,7 @@ class ArmEnv(ViewPlanningEnvBase):
         self._upper = torch.minimum(upper.double(), world)
         self._boxes = torch.tensor([[p.box_min, p.box_max] for p in self.scene.plants], dtype=torch.float64)
         self.clock = torch.zeros(num_envs, 1, dtype=torch.float64)
+        self.step_seconds = torch.zeros(num_envs, 1, dtype=torch.float64)
         self._finish_init(seed)
 
     @property
@@ -228,10 +229,11 @@ class ArmEnv(ViewPlanningEnvBase):
         return self.camera
 
     def _extra_specs(self) -> dict[str, TensorSpec]:
-        return {KEYS.sim_time: Unbounded(shape=(*self.batch_size, 1), dtype=torch.float32)}
+        clock = Unbounded(shape=(*self.batch_size, 1), dtype=torch.float32)
+        return {KEYS.sim_time: clock, KEYS.move_time: clock.clone()}
 
     def _extra_outputs(self) -> dict[str, torch.Tensor]:
-        return {KEYS.sim_time: self.clock.float()}
+        return {KEYS.sim_time: self.clock.float(), KEYS.move_time: self.step_seconds.float()}
 
     def _truncated(self) -> torch.Tensor:
         return self.clock >= self.config.time_budget
@@ -275,6 +277,7 @@ class ArmEnv(ViewPlanningEnvBase):
         for b in rows.tolist():
             self._start(b)
             self.clock[b] = 0.0
+            self.step_seconds[b] = 0.0
         reset = torch.zeros(self.batch_size[0], dtype=torch.bool)
         reset[rows] = True
         self.belief.reset(env_mask=reset)
@@ -287,6 +290,7 @@ class ArmEnv(ViewPlanningEnvBase):
         for b, sim in enumerate(self.sims):
             result = sim.move_camera(candidate[b].numpy())
             refused[b] = not result.executed
+            self.step_seconds[b] = result.seconds  # 0 for a refused move
             if result.executed:
                 self.clock[b] += result.seconds
                 self.pose[b] = torch.from_numpy(sim.camera_pose())

@@ -35,7 +35,10 @@ class EnvKeys:
         roi_observable, occupied_observable: found share of the cells the camera can
             see at all (the paper's measure; entries of ``coverage``).
         belief: the :class:`~vpp.world.BeliefMap`, by reference (non-tensor data).
-        sim_time: ``(1,)`` simulated seconds of the episode (the arm env only).
+        sim_time: ``(1,)`` simulated seconds of the episode (envs with a clock: the arm
+            env, the P3D env with ``clock``).
+        move_time: ``(1,)`` simulated seconds the last step's action took (0 when it was
+            refused; envs with a clock).
     """
 
     pose: str = "pose"
@@ -52,6 +55,7 @@ class EnvKeys:
     occupied_observable: str = "occupied_observable"
     belief: str = "belief"
     sim_time: str = "sim_time"
+    move_time: str = "move_time"
 
     @property
     def new_counts(self) -> tuple[str, str, str]:

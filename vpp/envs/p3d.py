@@ -132,6 +132,7 @@ class P3DEnv(ViewPlanningEnvBase):
                 raise ValueError(f"the arm's envelope {reach} lies outside the world of {self.geometry.size}")
         self._lower, self._upper = lower.to(self.device), upper.to(self.device)
         self.elapsed = torch.zeros(num_envs, 1, dtype=torch.float64, device=self.device)
+        self.step_seconds = torch.zeros(num_envs, 1, dtype=torch.float64, device=self.device)
 
         B = num_envs
         self.belief = BeliefMap(self.geometry, B, mode=belief_mode, device=self.device)
@@ -176,6 +177,7 @@ class P3DEnv(ViewPlanningEnvBase):
         )
         self.pose[rows] = self._start_poses(rows)
         self.elapsed[rows] = 0.0
+        self.step_seconds[rows] = 0.0
         self._frame(rows)
 
     def _mask(self, rows: torch.Tensor) -> torch.Tensor:
@@ -228,7 +230,8 @@ class P3DEnv(ViewPlanningEnvBase):
             blocked |= changes & ~self.reach.faces_outward(candidate)
         if self.clock is not None:  # an executed action costs its seconds; a refused one none
             seconds = self.clock.seconds(is_move).to(self.device)
-            self.elapsed += torch.where(changes & ~blocked, seconds, torch.zeros_like(seconds)).unsqueeze(-1)
+            self.step_seconds = torch.where(changes & ~blocked, seconds, torch.zeros_like(seconds)).unsqueeze(-1)
+            self.elapsed += self.step_seconds
         self.pose = torch.where(blocked.unsqueeze(-1), self.pose, candidate)
         return blocked
 
@@ -264,10 +267,13 @@ class P3DEnv(ViewPlanningEnvBase):
     def _extra_specs(self) -> dict[str, TensorSpec]:
         if self.clock is None:
             return {}
-        return {KEYS.sim_time: Unbounded(shape=(*self.batch_size, 1), dtype=torch.float32, device=self.device)}
+        clock = Unbounded(shape=(*self.batch_size, 1), dtype=torch.float32, device=self.device)
+        return {KEYS.sim_time: clock, KEYS.move_time: clock.clone()}
 
     def _extra_outputs(self) -> dict[str, torch.Tensor]:
-        return {} if self.clock is None else {KEYS.sim_time: self.elapsed.float()}
+        if self.clock is None:
+            return {}
+        return {KEYS.sim_time: self.elapsed.float(), KEYS.move_time: self.step_seconds.float()}
 
     def _truncated(self) -> torch.Tensor:
         if self.clock is None:

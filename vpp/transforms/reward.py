@@ -14,7 +14,9 @@ name            value
 ``free``        newly found free cells
 ``visit``       newly visited coverage blocks (``N_visit``)
 ``collision``   1 where the move was refused (give it a negative weight)
-``step``        1 every step (a negative weight is a time cost)
+``step``        1 every step (a negative weight is a cost per step)
+``time``        simulated seconds the step's action took (``move_time``; envs with a
+                clock: a negative weight is a cost per second of motion)
 =============  =====================================================
 
 The paper's reward, ``R = 200 N_roi + 1 N_occ + 100 N_visit``, is
@@ -72,6 +74,7 @@ for _name, _entry in {
     "free": KEYS.new_free,
     "visit": "new_visits",  # VisitMap's output, not the env's
     "collision": KEYS.collision,
+    "time": KEYS.move_time,
 }.items():
     reward_term(_name)(_key(_entry))
 
