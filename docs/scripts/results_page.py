@@ -392,18 +392,16 @@ def _learned_from(summary: dict, run_dir: Path) -> str | None:
     return f"*learned* rows: checkpoint `{source}`, {int(facts['frames']):,} frames, {trained}."
 
 
-def _coverage_plot(runs: list[tuple[Path, dict]], out: Path, name: str) -> str:
-    """Draw the coverage plot of exactly the rows of ``runs`` (merged or picked ones) from
-    their ``steps.csv``, as ``vpp-eval`` draws its own; its link.
+def _step_curves(runs: list[tuple[Path, dict]], keys: Sequence[str]) -> dict:
+    """Per row label of ``runs``, each of ``keys`` as a tensor ``(episodes, steps)``, read
+    from the runs' ``steps.csv``.
 
     Raises:
-        ValueError: naming the file, when a run has no ``steps.csv`` or lacks a row's steps.
+        ValueError: naming the file, when a run has no ``steps.csv``, lacks a row's steps
+            or lacks a column.
     """
-    import torch  # the plot's tensors: only when a plot is redrawn
+    import torch  # the plots' tensors: only when a plot is redrawn
 
-    from vpp.viz import plot_coverage_curves
-
-    keys = ("roi_observable", "occupied_observable")
     curves: dict[str, dict[str, torch.Tensor]] = {}
     for run_dir, summary in runs:
         path = run_dir / "steps.csv"
@@ -414,20 +412,58 @@ def _coverage_plot(runs: list[tuple[Path, dict]], out: Path, name: str) -> str:
         wanted = set(summary["policies"])
         values: dict[str, dict[int, list[list[float]]]] = {}
         with open(path, newline="") as f:
-            for row in csv.DictReader(f):
+            reader = csv.DictReader(f)
+            missing = [k for k in keys if k not in (reader.fieldnames or [])]
+            if missing:
+                raise ValueError(f"results page: {path} has no column {missing} (an older run?)")
+            for row in reader:
                 if row["policy"] in wanted:
                     episodes = values.setdefault(row["policy"], {})
                     episodes.setdefault(int(row["episode"]), []).append([float(row[k]) for k in keys])
         for label in summary["policies"]:
             if label not in values:
                 raise ValueError(f"results page: {path} has no steps of policy {label!r}")
-            steps = torch.tensor([values[label][e] for e in sorted(values[label])])  # (episodes, steps, 2)
+            steps = torch.tensor([values[label][e] for e in sorted(values[label])])  # (episodes, steps, keys)
             curves[label] = {k: steps[..., i] for i, k in enumerate(keys)}
-    meta = runs[0][1]["meta"]
+    return curves
+
+
+def _images(out: Path) -> Path:
     images = out.parent / "images" / "results"
     images.mkdir(parents=True, exist_ok=True)
-    plot_coverage_curves(curves, images / name, title=f"{meta['episodes']} episodes of {meta['steps']} steps")
+    return images
+
+
+def _coverage_plot(runs: list[tuple[Path, dict]], out: Path, name: str) -> str:
+    """Draw the coverage plot of exactly the rows of ``runs`` (merged or picked ones) from
+    their ``steps.csv``, as ``vpp-eval`` draws its own; its link."""
+    from vpp.viz import plot_coverage_curves
+
+    curves = _step_curves(runs, ("roi_observable", "occupied_observable"))
+    meta = runs[0][1]["meta"]
+    plot_coverage_curves(curves, _images(out) / name, title=f"{meta['episodes']} episodes of {meta['steps']} steps")
     return f"images/results/{name}"
+
+
+def _time_budget(run_dir: Path) -> float | None:
+    """The arm env's ``env.arm.time_budget`` in a run's saved config, if it saved one."""
+    config = run_dir / ".hydra" / "config.yaml"
+    saved = _yaml(config) if config.is_file() else None
+    arm = ((saved or {}).get("env") or {}).get("arm") or {} if isinstance(saved, dict) else {}
+    return float(arm["time_budget"]) if "time_budget" in arm else None
+
+
+def _fruit_plot(runs: list[tuple[Path, dict]], out: Path) -> str:
+    """Draw the arm's fruit plot (the paper's Fig. 7b-d) of exactly the rows of ``runs``
+    from their ``steps.csv``, as ``vpp-eval`` draws its own; its link."""
+    from vpp.viz import plot_fruit_curves
+
+    keys = ("sim_time", "fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys")
+    curves = _step_curves(runs, keys)
+    meta, budget = runs[0][1]["meta"], _time_budget(runs[0][0])
+    title = f"{meta['episodes']} trials" + (f" of {budget:g} s" if budget else "") + ", arm env"
+    plot_fruit_curves(curves, _images(out) / "fruits.png", title=title, time_limit=budget)
+    return "images/results/fruits.png"
 
 
 def _merged(runs: list[tuple[Path, dict]]) -> dict:
@@ -555,8 +591,9 @@ def results_page(
     Each comparison, study and training run gets a section headed with its task (read from
     its saved config); the paper's figures are printed only beside runs on the paper's
     task. ``arm`` may be several runs of the same trials (a new checkpoint's run beside the
-    baselines' earlier one), each with its own policies: their tables are joined; the fruit
-    plot is the first run's, and the page names that run and its policies under it.
+    baselines' earlier one), each with its own policies (``DIR::name,name`` picks rows, as for
+    comparisons): their tables are joined, and the fruit plot is redrawn from their
+    ``steps.csv`` so that it shows exactly the table's rows.
 
     Raises:
         ValueError: naming the file, when a run directory lacks its results or its saved
@@ -584,11 +621,12 @@ def results_page(
         body += ["## Generalisation to other plant counts (the paper's Table I)", ""]
         for run_dir, task, table in studies:
             body += [*_task_heading(task)[:2], *_generalisation(table, task, run_dir), ""]
-    arms = _paths(arm)
+    arms = [(path, _read(path / "summary.json"), names) for path, names in map(_spec, _paths(arm))]
     if arms:
-        runs = [(a, _read(a / "summary.json")) for a in arms]
+        runs = [(path, _select(summary, names, path)) for path, summary, names in arms]
+        whole = len(arms) == 1 and arms[0][2] is None
         body += ["## The robot-arm experiment (the paper's Fig. 7b-d)", "", *_arm(_merged(runs)), ""]
-        body += [("fruits", arms[0] / "fruits.png", runs)]
+        body += [("fruits", runs, whole)]
     out.parent.mkdir(parents=True, exist_ok=True)
     for item in body:
         if isinstance(item, str):
@@ -602,16 +640,12 @@ def results_page(
             if link:
                 lines += [f"![Coverage against step for every policy on {task}, with 95 % bands]({link})", ""]
         else:
-            _, source, runs = item
-            link = _copy_plot(source, out, "fruits.png")
+            _, runs, whole = item
+            # one run shown whole: its own plot; joined or picked rows: redrawn from their steps
+            link = _copy_plot(runs[0][0] / "fruits.png", out, "fruits.png") if whole else _fruit_plot(runs, out)
             if link:
-                first = runs[0][1]
-                caption = "Fruit metrics against simulated time, mean over trials with 95 % bands"
+                caption = "Fruit metrics against simulated time and steps, mean over trials with 95 % bands"
                 lines += [f"![{caption}]({link})", ""]
-                if len(runs) > 1:  # the plot is one run's: say which
-                    shown = ", ".join(first["policies"])
-                    command = _portable(first["meta"].get("command", "vpp-eval env=arm"), runs[0][0])
-                    lines += [f"The plot shows the first run only ({shown}: `{command}`).", ""]
     out.write_text("\n".join(lines))
     return out
 

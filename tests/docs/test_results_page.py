@@ -198,6 +198,15 @@ def _arm_run(run: Path, labels: list[str], seed: int = 0, covered: float = 0.1) 
         summary["meta"]["checkpoint"] = {"source": "outputs/runs/p3d/last.pt", "frames": 80000, "wall_s": 1800.0}
     run.mkdir()
     (run / "summary.json").write_text(json.dumps(summary))
+    # steps.csv as vpp-eval writes it in the arm env: 2 trials x 5 steps of 12 s each
+    columns = ["sim_time", *FRUIT_KEYS]
+    lines = [",".join(["policy", "episode", "step", *columns])]
+    for label in labels:
+        for e in range(2):
+            for t in range(1, 6):
+                values = [12.0 * t] + [covered * t / 5] * len(FRUIT_KEYS)
+                lines.append(",".join([f'"{label}"', str(e), str(t), *map(str, values)]))
+    (run / "steps.csv").write_text("\n".join(lines) + "\n")
     return run
 
 
@@ -210,6 +219,9 @@ def test_arm_runs_of_the_same_trials_are_joined_and_others_refused(tmp_path):
     assert "| learned (eps 0.15) | 0.300" in arm and "| learned (eps 0.15), masked | 0.300" in arm
     assert "`vpp-eval env=arm policy=rvp`, `vpp-eval env=arm policy=learned (eps 0.15)`" in arm
     assert "*learned* rows: checkpoint `outputs/runs/p3d/last.pt`, 80,000 frames, 0.50 h of training." in arm
+    # the fruit plot is redrawn from both runs' steps: every row of the table is in it
+    assert "The plot shows the first run only" not in arm
+    assert (tmp_path / "images" / "results" / "fruits.png").stat().st_size > 10_000
     other = _arm_run(tmp_path / "other", ["greedy_gain"], seed=1)
     with pytest.raises(ValueError, match="ran other episodes"):
         results_page(tmp_path / "eval", arm=[old, other], out=tmp_path / "r.md")
@@ -318,3 +330,26 @@ def test_two_runs_of_one_task_with_a_row_of_the_same_label_are_refused(tmp_path)
     with pytest.raises(ValueError, match=r"policy 'random' is in both"):
         results_page([first, second], out=tmp_path / "r.md")
     assert not (tmp_path / "r.md").exists()
+
+
+def test_the_arm_fruit_plot_shows_exactly_the_tables_rows_against_the_runs_time_budget(tmp_path, monkeypatch):
+    old = _arm_run(tmp_path / "old", ["rvp", "random"], covered=0.1)
+    (old / ".hydra").mkdir()
+    (old / ".hydra" / "config.yaml").write_text("env:\n  type: arm\n  arm:\n    time_budget: 60.0\n")
+    new = _arm_run(tmp_path / "new", ["learned (eps 0.15), masked"], covered=0.3)
+    import vpp.viz
+
+    drawn = {}
+    real = vpp.viz.plot_fruit_curves
+
+    def spy(curves, path=None, title=None, time_limit=None):
+        drawn.update(labels=list(curves), time_limit=time_limit, title=title)
+        drawn["clock"] = curves["rvp"]["sim_time"]
+        return real(curves, path, title, time_limit)
+
+    monkeypatch.setattr(vpp.viz, "plot_fruit_curves", spy)
+    text = results_page(_comparison(tmp_path / "eval"), arm=[f"{old}::rvp", new], out=tmp_path / "r.md").read_text()
+    arm = text.split("## The robot-arm experiment")[1]
+    assert "| rvp |" in arm and "| random |" not in arm and "| learned (eps 0.15), masked | 0.300" in arm
+    assert drawn["labels"] == ["rvp", "learned (eps 0.15), masked"] and drawn["time_limit"] == 60.0
+    assert drawn["title"] == "2 trials of 60 s, arm env" and drawn["clock"].shape == (2, 5)
