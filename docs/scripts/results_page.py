@@ -187,10 +187,10 @@ def _portable(command: str, source: Path) -> str:
 
 
 def _comparison(summary: dict, task: str) -> list[str]:
-    meta = summary["meta"]  # commands already portable (_merged)
+    meta = summary["meta"]  # commands already portable and quoted (_merged)
     paper = task == PAPER_TASK  # the paper's figures compare only with its own task
     lines = [
-        f"`{meta.get('command', 'vpp-eval')}`",
+        meta["commands_md"],
         "",
         f"{meta['episodes']} episodes of {meta['steps']} steps, seed {meta['seed']}; coverage of observable "
         "cells at the last step, mean ± 95 % CI; ROI AUC is the area under the ROI coverage curve (1 = all "
@@ -348,7 +348,7 @@ def _select(summary: dict, names: list[str] | None, run_dir: Path) -> dict:
     if missing:
         raise ValueError(f"results page: {run_dir} has no rows of {missing} (its policies: {held})")
     rows = {label: s for label, s in summary["policies"].items() if _policy_name(label) in names}
-    return {**summary, "policies": rows}
+    return {**summary, "meta": {**summary["meta"], "picked": list(names)}, "policies": rows}
 
 
 def _checkpoint_of(command: str) -> str | None:
@@ -466,6 +466,13 @@ def _fruit_plot(runs: list[tuple[Path, dict]], out: Path) -> str:
     return "images/results/fruits.png"
 
 
+def _shown_command(summary: dict, run_dir: Path) -> str:
+    """A run's command as the page prints it; with the rows picked from it, where some were."""
+    command = f"`{_portable(summary['meta'].get('command', 'vpp-eval'), run_dir)}`"
+    picked = summary["meta"].get("picked")
+    return f"{command} (its {', '.join(picked)} rows)" if picked else command
+
+
 def _merged(runs: list[tuple[Path, dict]]) -> dict:
     """One summary from several ``vpp-eval`` runs of the same episodes (say, a new
     checkpoint beside baselines run before): their policies in order, their commands
@@ -478,7 +485,7 @@ def _merged(runs: list[tuple[Path, dict]]) -> dict:
     """
     (first_dir, first), *rest = runs
     same = ("episodes", "steps", "seed")
-    policies, commands = dict(first["policies"]), [_portable(first["meta"].get("command", "vpp-eval"), first_dir)]
+    policies, commands = dict(first["policies"]), [_shown_command(first, first_dir)]
     source = dict.fromkeys(first["policies"], first_dir)  # label -> the run it came from
     for run_dir, summary in rest:
         if any(summary["meta"].get(k) != first["meta"].get(k) for k in same):
@@ -493,9 +500,11 @@ def _merged(runs: list[tuple[Path, dict]]) -> dict:
                 )
             source[label] = run_dir
         policies.update(summary["policies"])
-        commands.append(_portable(summary["meta"].get("command", "vpp-eval"), run_dir))
-    learned = [line for run_dir, summary in runs if (line := _learned_from(summary, run_dir))]
-    return {"meta": {**first["meta"], "command": "`, `".join(commands), "learned_from": learned}, "policies": policies}
+        commands.append(_shown_command(summary, run_dir))
+    # one line per checkpoint: runs of the same one say it once
+    learned = list(dict.fromkeys(line for run_dir, summary in runs if (line := _learned_from(summary, run_dir))))
+    meta = {**first["meta"], "commands_md": ", ".join(commands), "learned_from": learned}
+    return {"meta": meta, "policies": policies}
 
 
 #: The fruit metrics of the arm table, in its column order (a subset of FRUIT_KEYS).
@@ -521,7 +530,7 @@ def _arm_cell(figures: dict, key: str) -> str:
 def _arm(summary: dict) -> list[str]:
     meta = summary["meta"]  # commands already portable (_merged)
     lines = [
-        f"`{meta.get('command', 'vpp-eval env=arm')}`",
+        meta["commands_md"],
         "",
         f"{meta['episodes']} trials; fruit metrics at the end of each trial (its time budget or "
         f"{meta['steps']} steps), mean ± 95 % CI. The paper reports these as curves only (its Fig. 7b-d): "

@@ -285,7 +285,7 @@ def test_runs_of_one_task_make_one_table_of_the_picked_rows_and_its_plot_shows_e
     table = text.split("### On the default task")[1]
     assert table.count("### ") == 0 and "| random | 0.400" in table and "| rvp | 0.400" in table
     assert "| learned (eps 0.15) | 0.900" in table and "| learned (eps 0.15) | 0.400" not in table
-    assert "`vpp-eval policy=random`, `vpp-eval policy=learned`" in table
+    assert "`vpp-eval policy=random` (its random, rvp rows), `vpp-eval policy=learned`" in table
     assert (
         "*learned* rows: checkpoint `outputs/runs/abs/checkpoints/last.pt`, 450,000 frames, 3.00 h of training."
         in table
@@ -296,6 +296,12 @@ def test_runs_of_one_task_make_one_table_of_the_picked_rows_and_its_plot_shows_e
         0.9
     )
     assert (out.parent / "images" / "results" / "coverage_default_task.png").stat().st_size > 5_000
+    # two runs of one checkpoint name it once
+    twice = _with_rows(
+        _comparison(tmp_path / "again", command="vpp-eval policy=learned"), ["learned, masked"], 0.9, trained
+    )
+    again = results_page([new, twice], out=tmp_path / "again.md").read_text()
+    assert again.count("*learned* rows: checkpoint") == 1
 
 
 def test_learned_rows_of_a_run_that_recorded_no_checkpoint_are_named_from_its_command(tmp_path):
