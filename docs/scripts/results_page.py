@@ -448,9 +448,10 @@ def _coverage_plot(runs: list[tuple[Path, dict]], out: Path, name: str) -> str:
 def _time_budget(run_dir: Path) -> float | None:
     """The arm env's ``env.arm.time_budget`` in a run's saved config, if it saved one."""
     config = run_dir / ".hydra" / "config.yaml"
-    saved = _yaml(config) if config.is_file() else None
-    arm = ((saved or {}).get("env") or {}).get("arm") or {} if isinstance(saved, dict) else {}
-    return float(arm["time_budget"]) if "time_budget" in arm else None
+    saved = _yaml(config) if config.is_file() else {}
+    env = saved.get("env") if isinstance(saved, dict) else None
+    arm = env.get("arm") if isinstance(env, dict) else None
+    return float(arm["time_budget"]) if isinstance(arm, dict) and "time_budget" in arm else None
 
 
 def _fruit_plot(runs: list[tuple[Path, dict]], out: Path) -> str:

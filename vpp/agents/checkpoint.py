@@ -94,9 +94,10 @@ def _restore_rng(rng: dict) -> None:
         torch.cuda.set_rng_state_all([s.cpu() for s in cuda])
 
 
-def _read(path: Path, device: torch.device | str = "cpu") -> dict:
+def _read(path: Path, device: torch.device | str = "cpu", mmap: bool = False) -> dict:
+    # mmap: only the tensors read are paged in (a checkpoint with its replay buffer is ~1 GB)
     try:
-        state = torch.load(path, map_location=device, weights_only=False)
+        state = torch.load(path, map_location=device, weights_only=False, mmap=mmap)
     except Exception as error:  # a truncated or foreign file
         raise ValueError(f"cannot read checkpoint {path}: {error}") from error
     if not isinstance(state, dict) or "agent" not in state or "frames" not in state:
@@ -106,7 +107,7 @@ def _read(path: Path, device: torch.device | str = "cpu") -> dict:
 
 def checkpoint_info(path: str | Path) -> dict:
     """``frames``, ``episodes`` and ``wall_s`` (0 where not recorded) of a checkpoint."""
-    state = _read(Path(path))
+    state = _read(Path(path), mmap=True)
     return {
         "frames": int(state["frames"]),
         "episodes": int(state["agent"].get("episodes", 0)),

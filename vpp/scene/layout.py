@@ -502,7 +502,7 @@ def _at_positions(
         w, dp, h = d.template.shape
         x0, y0 = round(x / resolution - w / 2), round(y / resolution - dp / 2)
         if x0 < 0 or y0 < 0 or x0 + w > geometry.shape[0] or y0 + dp > geometry.shape[1] or h > geometry.shape[2]:
-            size = tuple(round(n * resolution, 6) for n in geometry.shape)
+            size = tuple(round(v, 6) for v in geometry.size)
             raise ValueError(f"{caller}: plant {index} at ({x}, {y}) m does not fit in the world {size} m")
         if bool(taken[x0 : x0 + w, y0 : y0 + dp].any()):
             raise ValueError(f"{caller}: plant {index} at ({x}, {y}) m overlaps another plant's box")
