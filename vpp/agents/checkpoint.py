@@ -130,8 +130,10 @@ def actor_state(path: str | Path) -> dict[str, torch.Tensor]:
     """The online Q-network's weights in a checkpoint, keyed as the actor of
     :func:`~vpp.agents.dqn.make_actor` names them."""
     path = Path(path)
-    loss = _read(path)["agent"]["loss"]
-    state = {k.removeprefix(_ONLINE_PREFIX): v for k, v in loss.items() if k.startswith(_ONLINE_PREFIX)}
+    # mmap: a checkpoint that holds its replay buffer is ~1 GB; only the weights are paged in,
+    # and cloned so that nothing keeps the file mapped
+    loss = _read(path, mmap=True)["agent"]["loss"]
+    state = {k.removeprefix(_ONLINE_PREFIX): v.clone() for k, v in loss.items() if k.startswith(_ONLINE_PREFIX)}
     if not state:
         raise ValueError(f"{path}: no online Q-network weights ({_ONLINE_PREFIX}*) in the agent's loss state")
     return state
