@@ -575,13 +575,18 @@ def _slug(task: str) -> str:
     return {PAPER_TASK: "paper_task", DEFAULT_TASK: "default_task"}.get(task, "custom_task")
 
 
-def _by_task(runs: list[tuple[Path, str, dict, list[str] | None]]) -> dict[str, list[tuple[Path, dict, bool]]]:
-    """Comparison runs grouped by task, in the order given: ``(run, its picked rows, whether
-    all its rows are shown)`` per run; the runs of one task are joined into one table."""
-    tasks: dict[str, list[tuple[Path, dict, bool]]] = {}
+def _by_task(runs: list[tuple[Path, str, dict, list[str] | None]]) -> dict[str, list[tuple[Path, dict]]]:
+    """Comparison runs grouped by task, in the order given: ``(run, its picked rows)`` per
+    run; the runs of one task are joined into one table."""
+    tasks: dict[str, list[tuple[Path, dict]]] = {}
     for run_dir, task, summary, names in runs:
-        tasks.setdefault(task, []).append((run_dir, _select(summary, names, run_dir), names is None))
+        tasks.setdefault(task, []).append((run_dir, _select(summary, names, run_dir)))
     return tasks
+
+
+def _shown_whole(runs: list[tuple[Path, dict]]) -> bool:
+    """Whether ``runs`` is one run with all its rows: its own plot shows exactly the table."""
+    return len(runs) == 1 and "picked" not in runs[0][1]["meta"]
 
 
 def results_page(
@@ -625,7 +630,7 @@ def results_page(
     body = []  # sections are built before anything is written: a refused run leaves no page
     body += ["## Policies on the same episodes (the paper's Fig. 6)", ""]
     for task, runs in comparisons.items():
-        body += [*_task_heading(task), *_comparison(_merged([(r, summary) for r, summary, _ in runs]), task), ""]
+        body += [*_task_heading(task), *_comparison(_merged(runs), task), ""]
         body += [("plot", runs, f"coverage_{_slug(task)}.png", task)]
     if studies:
         body += ["## Generalisation to other plant counts (the paper's Table I)", ""]
@@ -634,24 +639,23 @@ def results_page(
     arms = [(path, _read(path / "summary.json"), names) for path, names in map(_spec, _paths(arm))]
     if arms:
         runs = [(path, _select(summary, names, path)) for path, summary, names in arms]
-        whole = len(arms) == 1 and arms[0][2] is None
         body += ["## The robot-arm experiment (the paper's Fig. 7b-d)", "", *_arm(_merged(runs)), ""]
-        body += [("fruits", runs, whole)]
+        body += [("fruits", runs)]
     out.parent.mkdir(parents=True, exist_ok=True)
     for item in body:
         if isinstance(item, str):
             lines.append(item)
         elif item[0] == "plot":
             _, runs, name, task = item
-            run_dir, whole = runs[0][0], len(runs) == 1 and runs[0][2]
             # one run shown whole: its own plot; joined or picked rows: redrawn from their steps
-            shown = [(r, summary) for r, summary, _ in runs]
-            link = _copy_plot(run_dir / "coverage.png", out, name) if whole else _coverage_plot(shown, out, name)
+            whole = _shown_whole(runs)
+            link = _copy_plot(runs[0][0] / "coverage.png", out, name) if whole else _coverage_plot(runs, out, name)
             if link:
                 lines += [f"![Coverage against step for every policy on {task}, with 95 % bands]({link})", ""]
         else:
-            _, runs, whole = item
+            _, runs = item
             # one run shown whole: its own plot; joined or picked rows: redrawn from their steps
+            whole = _shown_whole(runs)
             link = _copy_plot(runs[0][0] / "fruits.png", out, "fruits.png") if whole else _fruit_plot(runs, out)
             if link:
                 caption = "Fruit metrics against simulated time and steps, mean over trials with 95 % bands"

@@ -185,12 +185,17 @@ class ActionSet:
         return out
 
     def changes_pose(
-        self, pose: torch.Tensor, move_allowed: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+        self,
+        pose: torch.Tensor,
+        move_allowed: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+        pose_allowed: Callable[[torch.Tensor], torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """``(B, A)`` bool: which actions would change ``pose`` ``(B, 6)``.
 
         ``move_allowed(positions (K, 3), env_index (K,))`` is the env's check of a move's
         end; a move it refuses is ``False``, and so is a turn the pitch clamp cancels.
+        ``pose_allowed(poses (K, 6))``, where given, checks the whole candidate pose of
+        moves and turns alike (an arm's heading limit); what it refuses is ``False`` too.
 
         A camera 1 m up, pitched down to the limit, under a ceiling at 1.1 m: backward and
         up would rise through it, and pitch_down can go no further.
@@ -210,7 +215,10 @@ class ActionSet:
         is_move = self.is_move(every)
         moves = is_move & move_allowed(candidate[:, :3], env_of)
         turns = ~is_move & (candidate != start).any(-1)
-        return (moves | turns).reshape(B, A)
+        changes = moves | turns
+        if pose_allowed is not None:
+            changes &= pose_allowed(candidate)
+        return changes.reshape(B, A)
 
     def pose_delta(self, before: torch.Tensor, after: torch.Tensor) -> torch.Tensor:
         """The pose change ``(B, 6)`` in units of one step, in the heading frame of ``before``.

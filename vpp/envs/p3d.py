@@ -255,13 +255,9 @@ class P3DEnv(ViewPlanningEnvBase):
         where it is, which is how a greedy policy gets stuck. A yaw turn always
         changes the pose, so every row allows something.
         """
-        allowed = self.actions.changes_pose(self.pose, self.move_allowed)
-        if self.reach is None:
-            return allowed
-        B, A = allowed.shape  # and the envelope's heading limit, for turns and moves alike
-        every = torch.arange(A, device=self.pose.device).repeat(B)
-        candidate = self.actions.apply(self.pose.repeat_interleave(A, 0), every)
-        return allowed & self.reach.faces_outward(candidate).reshape(B, A)
+        # the envelope's heading limit holds for turns and moves alike
+        heading_ok = None if self.reach is None else self.reach.faces_outward
+        return self.actions.changes_pose(self.pose, self.move_allowed, heading_ok)
 
     # ------------------------------------------------------------------ the clock
     def _extra_specs(self) -> dict[str, TensorSpec]:
