@@ -52,6 +52,7 @@ def run_episodes(
     progress: bool = False,
     label: str = "episodes",
     fruits: bool = False,
+    chunk: int = 100,
 ) -> dict[str, torch.Tensor]:
     """One episode of ``steps`` steps per environment of ``env`` under ``policy``.
 
@@ -65,6 +66,11 @@ def run_episodes(
     Returns ``(episodes, steps)`` tensors: each coverage key, ``new_free``, ``collision``,
     ``path_length`` (cumulative metres), ``decision_ms`` (per env, per step), and
     ``pose`` ``(episodes, steps, 6)``. A terminated episode keeps its final values.
+
+    The episodes are rolled out ``chunk`` steps at a time, and stop once every one of them
+    is done: the arm env's time budget ends its trials hundreds of steps before a step cap
+    set for the slowest policy, and a done episode would still be stepped (IK, rendering).
+    The records are then padded to ``steps`` with each episode's final values.
     """
     timed = _Timed(policy)
     bar = tqdm(total=steps, desc=f"{label} ({env.batch_size[0]} side by side)", unit="step", disable=not progress)
@@ -83,17 +89,33 @@ def run_episodes(
         if fruits:
             record_fruits()
 
+    parts = []
     try:
         with torch.no_grad():
-            first = env.reset()
-            td = env.rollout(
-                steps, policy=timed, callback=advance, tensordict=first, break_when_any_done=False, auto_reset=False
-            )
-        bar.update(1)
-        if fruits:
-            record_fruits()  # the state after the last step
+            resume_from = env.reset()
+            while (done_steps := sum(part.shape[1] for part in parts)) < steps:
+                part = env.rollout(
+                    min(chunk, steps - done_steps),
+                    policy=timed,
+                    callback=advance,
+                    tensordict=resume_from,
+                    break_when_any_done=False,
+                    auto_reset=False,
+                )
+                parts.append(part)
+                bar.update(1)
+                if fruits:
+                    record_fruits()  # the state after the chunk's last step (no callback there)
+                if bool(part["next", "done"][:, -1].all()):
+                    break
+                resume_from = env.step_mdp(part[:, -1])  # what rollout itself steps on with
     finally:
         bar.close()
+    td = torch.cat(parts, dim=1)
+    if td.shape[1] < steps:  # every episode ended early: hold their final values
+        td = torch.cat([td, td[:, -1:].expand(td.shape[0], steps - td.shape[1]).clone()], dim=1)
+        fruit_steps += fruit_steps[-1:] * (steps - len(fruit_steps))
+        timed.seconds += [timed.seconds[-1]] * (steps - len(timed.seconds))
     nxt = td["next"]
     out = {key: nxt[KEYS.coverage, key].squeeze(-1).cpu() for key in COVERAGE_KEYS}
     for key in (KEYS.new_free, KEYS.collision):
