@@ -81,6 +81,26 @@ def test_greedy_gain_picks_the_action_with_the_largest_utility():
     assert out["action"].item() == int(gains.argmax())
 
 
+def test_greedy_gain_does_not_try_a_refused_action_again_from_the_same_pose():
+    # The arm's IK refuses moves that move_allowed lets through: a greedy choice that the
+    # env refuses must not be chosen again until the pose changes, or the policy sticks.
+    env = vpp.make_env(num_envs=1, scene=TINY, seed=2)
+    td = env.reset()
+    policy = GreedyGainPolicy(env, seed=0)
+    first = policy(td.clone())["action"].item()
+    refused = (
+        td.clone()
+        .set("collision", torch.ones(1, 1, dtype=torch.bool))
+        .set("is_init", torch.zeros(1, 1, dtype=torch.bool))
+    )
+    second = policy(refused)["action"].item()
+    assert second != first
+    third = policy(refused.clone())["action"].item()  # refused again: neither is tried a third time
+    assert third not in (first, second)
+    executed = refused.clone().set("collision", torch.zeros(1, 1, dtype=torch.bool))
+    assert policy(executed)["action"].item() == first  # the same pose and belief, and nothing refused now
+
+
 def test_greedy_gain_pays_for_the_metres_it_moves():
     env = vpp.make_env(num_envs=1, scene=TINY, seed=2)
     env.reset()

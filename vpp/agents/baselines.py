@@ -131,7 +131,10 @@ class GreedyGainPolicy(EnvPolicy):
     ``rays`` x ``rays * 3 / 4``, cast through the current *belief*): the unknown cells
     before the first solid one in the plant region, each weighing 0.5 plus up to 0.5 within
     0.3 m of a known ROI, over the ray's cell count; minus ``cost_weight`` x the metres
-    moved. Refused moves score -1.
+    moved. Moves ``move_allowed`` refuses score -1, and so does an action the env refused
+    from this very pose (the arm's inverse kinematics refuses what ``move_allowed`` lets
+    through; tried again, it would be refused forever), until the pose changes: ``rvp``
+    remembers refusals the same way.
 
     Args:
         env: the env (transformed or not).
@@ -146,6 +149,8 @@ class GreedyGainPolicy(EnvPolicy):
         super().__init__(env, seed)
         self.view_gain = ViewGain(self.env, rays=rays)
         self.cost_weight = float(cost_weight)
+        self.refused = torch.zeros(self.env.batch_size[0], self.num_actions, dtype=torch.bool)
+        self.last_action: torch.Tensor | None = None
 
     def gains(self) -> torch.Tensor:
         """``(B, A)`` utility of every action from the current poses."""
@@ -162,12 +167,20 @@ class GreedyGainPolicy(EnvPolicy):
         return score.reshape(B, A)
 
     def act(self, tensordict: TensorDictBase) -> torch.Tensor:
+        collided = tensordict.get("collision", None)
+        if collided is not None and self.last_action is not None:
+            hit = collided.reshape(-1).cpu().bool()
+            self.refused[~hit] = False  # the pose changed: everything may be tried again
+            self.refused[hit, self.last_action[hit]] = True
         started = self.started(tensordict)
         if started:
             self.view_gain.forget(started)  # a new scene: its plant region is found again
+            self.refused[started] = False
         gains = self.gains()
+        gains = torch.where(self.refused.to(gains.device), torch.full_like(gains, -1.0), gains)
         noise = torch.rand(gains.shape, generator=self.generator).to(gains.device) * 1e-6  # random tie-break
-        return (gains + noise).argmax(dim=-1).cpu()
+        self.last_action = (gains + noise).argmax(dim=-1).cpu()
+        return self.last_action
 
 
 BASELINES = {
