@@ -145,3 +145,25 @@ def test_arm_p3d_preset_builds_the_p3d_env_in_the_arms_setting():
         assert env.observation_spec[key].shape == arm_env.observation_spec[key].shape, key
     assert env.action_spec.space.n == arm_env.action_spec.space.n
     arm_env.close()
+
+
+def test_the_absolute_pose_reads_the_same_numbers_in_the_p3d_arm_env_as_in_the_arm():
+    # experiment=arm_p3d env.pose_absolute=true, then vpp-eval env=arm: the height the
+    # network reads must be scaled over the same range in both (the workspaces differ by
+    # the P3D env's 5 cm wall margin)
+    from vpp.transforms.pose_history import PoseHistory
+
+    def scale(env):
+        return next(t for t in env.transform if isinstance(t, PoseHistory)).absolute
+
+    p3d_arm = env_from_config(
+        _train_cfg("experiment=arm_p3d", "env.num_envs=1", "scene.resolution=0.04", "env.pose_absolute=true")
+    )
+    arm_env = env_from_config(
+        _train_cfg(
+            "env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "env.num_envs=1", "env.pose_absolute=true"
+        )
+    )
+    assert scale(p3d_arm) == scale(arm_env)
+    assert scale(arm_env).height == pytest.approx(tuple(float(v[2]) for v in arm_env.base_env.workspace))
+    arm_env.close()

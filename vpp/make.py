@@ -143,6 +143,7 @@ def make_env(
     max_steps: int | None = 300,
     pose_history: int = 5,
     pose_absolute: bool = False,
+    absolute_height: Sequence[float] | None = None,
     backtrack_mask: bool = False,
     observation_map: Mapping[str, Any] | None = None,
     visit_map: Mapping[str, Any] | None = None,
@@ -170,6 +171,9 @@ def make_env(
         pose_absolute: also give every pose-history frame the camera's absolute pitch and
             height (:class:`~vpp.transforms.AbsolutePose`; ``pose_history`` becomes
             ``(N, 8)``). The paper's network sees relative moves only.
+        absolute_height: ``(low, high)`` metres the absolute height is scaled over;
+            ``None``: the workspace's floor and ceiling. A policy trained here and run in
+            another env (``experiment=arm_p3d``, then ``env=arm``) needs the same range in both.
         backtrack_mask: the action mask also forbids undoing the last move
             (:class:`~vpp.transforms.BacktrackMask`); not in the paper.
         observation_map: :class:`~vpp.transforms.ObservationMap` arguments.
@@ -201,7 +205,14 @@ def make_env(
         clock=_optional(MoveClock, clock, "clock"),
     )
     return _transformed(
-        base, reward, max_steps, pose_history, pose_absolute, backtrack_mask, observation_map, visit_map
+        base,
+        reward,
+        max_steps,
+        pose_history,
+        _pose_scale(base, pose_absolute, absolute_height),
+        backtrack_mask,
+        observation_map,
+        visit_map,
     )
 
 
@@ -210,7 +221,7 @@ def _transformed(
     reward: Mapping[str, Any] | None,
     max_steps: int | None,
     pose_history: int,
-    pose_absolute: bool,
+    absolute: AbsolutePose | None,
     backtrack_mask: bool,
     observation_map: Mapping[str, Any] | None,
     visit_map: Mapping[str, Any] | None,
@@ -227,7 +238,7 @@ def _transformed(
         ObservationMap(base.geometry, **_plain(observation_map, "observation_map")),
         # The belief grid (passed by reference) must not reach collectors or buffers.
         ExcludeTransform("belief"),
-        PoseHistory(length=pose_history, absolute=_absolute_pose(base) if pose_absolute else None),
+        PoseHistory(length=pose_history, absolute=absolute),
         VisitMap(base.geometry, **_plain(visit_map, "visit_map")),
         ExplorationReward(reward_fields["terms"], scale=float(reward_fields.get("scale", 1.0))),
         StepCounter(max_steps=max_steps),
@@ -237,10 +248,17 @@ def _transformed(
     return TransformedEnv(base, transforms)
 
 
-def _absolute_pose(base: EnvBase) -> AbsolutePose:
-    """The scales of ``base``'s absolute pitch and height: its pitch clamp and workspace."""
-    lower, upper = base.workspace
-    return AbsolutePose(pitch_limit=base.actions.pitch_limit, height=(float(lower[2]), float(upper[2])))
+def _pose_scale(base: EnvBase, pose_absolute: bool, height: Sequence[float] | None) -> AbsolutePose | None:
+    """How ``base``'s absolute pitch and height are scaled (``None`` without ``pose_absolute``):
+    over its pitch clamp, and over ``height`` or else its workspace's floor and ceiling."""
+    if not pose_absolute:
+        return None
+    if height is None:
+        lower, upper = base.workspace
+        height = (float(lower[2]), float(upper[2]))
+    elif len(height) != 2:
+        raise ValueError(f"absolute_height: (low, high) metres, got {list(height)}")
+    return AbsolutePose(pitch_limit=base.actions.pitch_limit, height=(float(height[0]), float(height[1])))
 
 
 def make_arm_env(
@@ -251,6 +269,7 @@ def make_arm_env(
     max_steps: int | None = 300,
     pose_history: int = 5,
     pose_absolute: bool = False,
+    absolute_height: Sequence[float] | None = None,
     backtrack_mask: bool = False,
     observation_map: Mapping[str, Any] | None = None,
     visit_map: Mapping[str, Any] | None = None,
@@ -266,6 +285,7 @@ def make_arm_env(
         max_steps: as :func:`make_env`.
         pose_history: as :func:`make_env`.
         pose_absolute: as :func:`make_env`.
+        absolute_height: as :func:`make_env`.
         backtrack_mask: as :func:`make_env` (needs ``arm.action_mask``).
         observation_map: as :func:`make_env`.
         visit_map: as :func:`make_env`.
@@ -289,7 +309,14 @@ def make_arm_env(
             raise ValueError(f"make_arm_env: bad arm config {fields}: {error}") from error
     base = ArmEnv(num_envs=num_envs, config=arm, seed=seed)
     return _transformed(
-        base, reward, max_steps, pose_history, pose_absolute, backtrack_mask, observation_map, visit_map
+        base,
+        reward,
+        max_steps,
+        pose_history,
+        _pose_scale(base, pose_absolute, absolute_height),
+        backtrack_mask,
+        observation_map,
+        visit_map,
     )
 
 

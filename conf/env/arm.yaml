@@ -6,6 +6,7 @@ num_envs: 1
 max_steps: 300          # step budget (truncation); the time budget is arm.time_budget
 pose_history: 5
 pose_absolute: false    # as env=p3d
+absolute_height: null   # as env=p3d: here the arm's workspace, 0.45-1.4 m (env=p3d_arm sets the same)
 backtrack_mask: false   # as env=p3d (needs arm.action_mask)
 arm:
   world_size: [2.4, 2.4, 1.4]

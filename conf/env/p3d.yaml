@@ -12,6 +12,7 @@ workspace_margin: 0.05  # metres the camera keeps from walls, floor and ceiling
 max_steps: 300          # time limit per episode (truncation); the evaluation uses 400
 pose_history: 5         # N, pose changes the network sees
 pose_absolute: false    # true: each pose-history frame also holds the absolute pitch and height (not in the paper)
+absolute_height: null   # [low, high] m the absolute height is scaled over; null: the workspace's floor and ceiling
 backtrack_mask: false   # true: the action mask also forbids undoing the last move (greedy policies' two-step loops; not in the paper)
 observation_map:
   azimuth_bins: 36      # |W|, full circle

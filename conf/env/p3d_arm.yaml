@@ -11,6 +11,9 @@ defaults:
 
 num_envs: 4
 max_steps: 1000         # a step limit above the clock's: the 120-second budget ends an episode
+# the arm env's height range (its workspace; this env's stops 5 cm under the ceiling), so
+# that a policy reading its absolute height sees the same numbers in both envs
+absolute_height: [0.45, 1.4]
 reach:                  # vpp.envs.reach.ArmReach, about the arm env's pole (conf/env/arm.yaml)
   pole: [1.2, 1.2]      # the pole's axis: the centre of the arm's 2.4 m world
   base_height: 0.4      # the pole's top, where the arm's base sits

@@ -213,11 +213,13 @@ class ArmEnv(ViewPlanningEnvBase):
         # execution): within the arm's reach of its shoulder, above the pole, in the world.
         self.shoulder = torch.tensor([*cfg.pole, cfg.pole_height + cfg.shoulder_height], dtype=torch.float64)
         self.reach = cfg.reach
-        lower = torch.tensor([cfg.pole[0] - self.reach, cfg.pole[1] - self.reach, cfg.pole_height + cfg.base_clearance])
-        upper = torch.tensor([cfg.pole[0] + self.reach, cfg.pole[1] + self.reach, self.shoulder[2] + self.reach])
+        corners = [cfg.pole[0] - self.reach, cfg.pole[1] - self.reach, cfg.pole_height + cfg.base_clearance]
+        lower = torch.tensor(corners, dtype=torch.float64)
+        corners = [cfg.pole[0] + self.reach, cfg.pole[1] + self.reach, float(self.shoulder[2]) + self.reach]
+        upper = torch.tensor(corners, dtype=torch.float64)
         world = torch.tensor(cfg.world_size, dtype=torch.float64)
-        self._lower = lower.double().clamp(min=0.0)
-        self._upper = torch.minimum(upper.double(), world)
+        self._lower = lower.clamp(min=0.0)
+        self._upper = torch.minimum(upper, world)
         self._boxes = torch.tensor([[p.box_min, p.box_max] for p in self.scene.plants], dtype=torch.float64)
         self.clock = torch.zeros(num_envs, 1, dtype=torch.float64)
         self.step_seconds = torch.zeros(num_envs, 1, dtype=torch.float64)
