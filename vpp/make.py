@@ -204,16 +204,8 @@ def make_env(
         reach=_optional(ArmReach, reach, "reach"),
         clock=_optional(MoveClock, clock, "clock"),
     )
-    return _transformed(
-        base,
-        reward,
-        max_steps,
-        pose_history,
-        _pose_scale(base, pose_absolute, absolute_height),
-        backtrack_mask,
-        observation_map,
-        visit_map,
-    )
+    absolute = _pose_scale(base, pose_absolute, absolute_height)
+    return _transformed(base, reward, max_steps, pose_history, absolute, backtrack_mask, observation_map, visit_map)
 
 
 def _transformed(
@@ -308,16 +300,8 @@ def make_arm_env(
         except TypeError as error:
             raise ValueError(f"make_arm_env: bad arm config {fields}: {error}") from error
     base = ArmEnv(num_envs=num_envs, config=arm, seed=seed)
-    return _transformed(
-        base,
-        reward,
-        max_steps,
-        pose_history,
-        _pose_scale(base, pose_absolute, absolute_height),
-        backtrack_mask,
-        observation_map,
-        visit_map,
-    )
+    absolute = _pose_scale(base, pose_absolute, absolute_height)
+    return _transformed(base, reward, max_steps, pose_history, absolute, backtrack_mask, observation_map, visit_map)
 
 
 def plain_data(value: Any) -> Any:
