@@ -30,7 +30,7 @@ else:  # pragma: no cover
 
 ROOT = Path(__file__).resolve().parents[1]
 #: What vpp-eval records of the policy a learned row came from (vpp.pretrained.training_facts).
-_FACTS = ("frames", "episodes", "wall_s", "command")
+_FACTS = ("frames", "episodes", "wall_s", "machine", "command")
 TINY = {"world_size": [1.5, 1.5, 1.0], "resolution": 0.05, "num_plants": 1}
 
 

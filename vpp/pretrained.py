@@ -25,8 +25,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import os
-import platform
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -37,7 +35,7 @@ import yaml
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
 
-from vpp.agents.checkpoint import actor_state, checkpoint_info, save_atomic
+from vpp.agents.checkpoint import actor_state, checkpoint_info, machine, save_atomic
 from vpp.agents.dqn import acts_masked, epsilon_greedy, make_actor
 from vpp.make import INPUT_KEYS, plain_data, qnet_for_shapes
 
@@ -131,9 +129,9 @@ def is_policy_file(path: str | Path) -> bool:
 
 
 def training_facts(source: str | Path) -> dict[str, Any]:
-    """What training made a policy source: ``frames``, ``episodes`` and ``wall_s`` (seconds
-    of training; 0 where not recorded), and ``command`` where the source records it (a
-    policy file does), with ``source`` as given.
+    """What training made a policy source: ``frames``, ``episodes``, ``wall_s`` (seconds
+    of training; 0 where not recorded) and ``machine`` ("" where not recorded), and
+    ``command`` where the source records it (a policy file does), with ``source`` as given.
 
     ``vpp-eval`` records these when it starts, so its results name the checkpoint they came
     from even after the run goes on training and overwrites ``last.pt``.
@@ -149,7 +147,7 @@ def training_facts(source: str | Path) -> dict[str, Any]:
     facts: dict[str, Any] = {"source": str(source)}
     if is_policy_file(source):
         trained = read_policy(source)["trained"]
-        facts.update({k: trained[k] for k in ("frames", "episodes", "wall_s", "command") if k in trained})
+        facts.update({k: trained[k] for k in ("frames", "episodes", "wall_s", "machine", "command") if k in trained})
         return facts
     path = Path(source)
     if not path.is_file():
@@ -323,6 +321,7 @@ def export_policy(
         actor.load_state_dict(actor_state(checkpoint))
     except RuntimeError as error:
         raise ValueError(f"{checkpoint} does not fit the network of its run's config: {error}") from error
+    info = checkpoint_info(checkpoint)
     data = {
         "format": FORMAT,
         "weights": {k: v.detach().cpu().contiguous() for k, v in actor.state_dict().items()},
@@ -331,8 +330,8 @@ def export_policy(
         "env": {**spec["env"], "max_steps": saved["env"].get("max_steps")}
         | {"scene": saved.get("scene"), "sensor": saved.get("sensor")},
         "trained": {
-            **checkpoint_info(checkpoint),
-            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+            **info,
+            "machine": info["machine"] or machine(),  # a checkpoint from before it recorded one: here
             "command": command,
         },
         "figures": dict(figures or {}),

@@ -308,6 +308,7 @@ def _training(run_dir: Path) -> list[str]:
         "episodes": facts.get("episodes"),
         "wall time (h)": round(facts["wall_s"] / 3600, 2) if facts.get("wall_s") else None,
         "frames per second (collection and learning)": round(facts["fps"], 1) if facts.get("fps") else None,
+        "machine": facts.get("machine") or None,
     }
     return [f"`{_command(run_dir, 'vpp-train')}`", "", *[f"- {k}: {v}" for k, v in rows.items() if v is not None]]
 
@@ -361,8 +362,8 @@ def _checkpoint_of(command: str) -> str | None:
 
 
 def _learned_from(summary: dict, run_dir: Path) -> str | None:
-    """The line naming the checkpoint a run's learned rows came from (its frames and
-    training wall time), or None for a run without learned rows.
+    """The line naming the checkpoint a run's learned rows came from (its frames, training
+    wall time and machine), or None for a run without learned rows.
 
     The figures are those ``vpp-eval`` recorded when it started (``meta.checkpoint``); a
     run made before it recorded them is read from the checkpoint its command names.
@@ -389,7 +390,8 @@ def _learned_from(summary: dict, run_dir: Path) -> str | None:
         source = str(Path(source).relative_to(ROOT))
     wall = float(facts.get("wall_s") or 0.0)
     trained = f"{wall / 3600:.2f} h of training" if wall > 0 else "training wall time not recorded"
-    return f"*learned* rows: checkpoint `{source}`, {int(facts['frames']):,} frames, {trained}."
+    on = f" on {facts['machine']}" if facts.get("machine") else ""
+    return f"*learned* rows: checkpoint `{source}`, {int(facts['frames']):,} frames, {trained}{on}."
 
 
 def _step_curves(runs: list[tuple[Path, dict]], keys: Sequence[str]) -> dict:

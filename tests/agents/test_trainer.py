@@ -9,7 +9,7 @@ import torch
 
 import vpp
 from vpp.agents import DQNAgent, DQNConfig
-from vpp.agents.checkpoint import checkpoint_info
+from vpp.agents.checkpoint import checkpoint_info, machine
 from vpp.agents.trainer import TrainConfig, train
 from vpp.models import build_qnet
 
@@ -86,6 +86,8 @@ def test_keep_every_keeps_a_checkpoint_at_each_multiple(tmp_path):
     assert kept == ["frames_16.pt", "frames_32.pt"]
     assert checkpoint_info(tmp_path / "checkpoints" / "frames_16.pt")["frames"] == 16
     assert checkpoint_info(tmp_path / "checkpoints" / "last.pt")["frames"] == 40
+    assert checkpoint_info(tmp_path / "checkpoints" / "last.pt")["machine"] == machine()  # e.g. "x86_64, 2 CPUs"
+    assert machine().endswith(" CPUs")
 
 
 def test_bf16_and_uint8_maps_train_and_store_a_quarter_of_the_bytes(tmp_path):

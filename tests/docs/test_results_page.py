@@ -180,9 +180,11 @@ def test_a_training_config_without_its_budget_names_the_file_and_key(tmp_path, c
 
 def test_a_finished_training_run_does_not_need_its_budget(tmp_path):
     train = _stopped_training_run(tmp_path / "train", "seed: 0\n")
-    (train / "summary.json").write_text(json.dumps({"frames": 40, "episodes": 2, "wall_s": 3600.0, "fps": 2.5}))
+    summary = {"frames": 40, "episodes": 2, "wall_s": 3600.0, "fps": 2.5, "machine": "x86_64, 2 CPUs"}
+    (train / "summary.json").write_text(json.dumps(summary))
     text = results_page(_comparison(tmp_path / "eval"), training=train, out=tmp_path / "r.md").read_text()
     assert "- frames (environment steps): 40\n" in text and "- wall time (h): 1.0" in text
+    assert "- machine: x86_64, 2 CPUs" in text
 
 
 def _arm_run(run: Path, labels: list[str], seed: int = 0, covered: float = 0.1) -> Path:
@@ -266,7 +268,7 @@ def test_runs_of_one_task_make_one_table_of_the_picked_rows_and_its_plot_shows_e
     # the baselines of an earlier run beside a new checkpoint's learned rows
     old = _with_rows(_comparison(tmp_path / "old"), ["learned (eps 0.15)", "random", "rvp"], roi=0.4)
     trained = {"source": str(generator.ROOT / "outputs" / "runs" / "abs" / "checkpoints" / "last.pt")}
-    trained |= {"frames": 450000, "episodes": 1500, "wall_s": 3 * 3600.0}
+    trained |= {"frames": 450000, "episodes": 1500, "wall_s": 3 * 3600.0, "machine": "x86_64, 2 CPUs"}
     new = _with_rows(
         _comparison(tmp_path / "new", command="vpp-eval policy=learned"), ["learned (eps 0.15)"], 0.9, trained
     )
@@ -287,8 +289,8 @@ def test_runs_of_one_task_make_one_table_of_the_picked_rows_and_its_plot_shows_e
     assert "| learned (eps 0.15) | 0.900" in table and "| learned (eps 0.15) | 0.400" not in table
     assert "`vpp-eval policy=random` (its random, rvp rows), `vpp-eval policy=learned`" in table
     assert (
-        "*learned* rows: checkpoint `outputs/runs/abs/checkpoints/last.pt`, 450,000 frames, 3.00 h of training."
-        in table
+        "*learned* rows: checkpoint `outputs/runs/abs/checkpoints/last.pt`, 450,000 frames, 3.00 h of training"
+        " on x86_64, 2 CPUs." in table
     )
     # the plot is redrawn from the steps of the table's rows only, the new checkpoint's curve among them
     assert list(drawn) == ["random", "rvp", "learned (eps 0.15)"]

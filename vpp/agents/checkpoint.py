@@ -11,6 +11,7 @@ evaluation needs (no optimiser, no replay buffer).
 from __future__ import annotations
 
 import os
+import platform
 import random
 import tempfile
 from pathlib import Path
@@ -27,6 +28,7 @@ __all__ = [
     "init_networks",
     "load_actor",
     "load_checkpoint",
+    "machine",
     "save_atomic",
     "save_checkpoint",
 ]
@@ -42,13 +44,25 @@ def _umask() -> int:
     return mask
 
 
+def machine(device: torch.device | str = "cpu") -> str:
+    """The machine a run trains on, as checkpoints record it: ``"x86_64, 2 CPUs"``, and
+    the GPU's name when ``device`` is a CUDA device."""
+    described = f"{platform.machine()}, {os.cpu_count()} CPUs"
+    device = torch.device(device)
+    if device.type == "cuda" and torch.cuda.is_available():
+        described += f", {torch.cuda.get_device_name(device)}"
+    return described
+
+
 def save_checkpoint(path: str | Path, agent, frames: int, save_buffer: bool = False, wall_s: float = 0.0) -> Path:
     """Write the agent's state, the frame count, the training wall time so far (seconds,
-    over every resumed part) and the RNG states to ``path``."""
+    over every resumed part), the machine (:func:`machine`; of the part that wrote it) and
+    the RNG states to ``path``."""
     state = {
         "agent": agent.state_dict(),
         "frames": int(frames),
         "wall_s": float(wall_s),
+        "machine": machine(agent.device),
         "rng": _rng_states(),
     }
     if save_buffer:
@@ -106,12 +120,14 @@ def _read(path: Path, device: torch.device | str = "cpu", mmap: bool = False) ->
 
 
 def checkpoint_info(path: str | Path) -> dict:
-    """``frames``, ``episodes`` and ``wall_s`` (0 where not recorded) of a checkpoint."""
+    """``frames``, ``episodes``, ``wall_s`` (0 where not recorded) and ``machine`` ("" where
+    not recorded) of a checkpoint."""
     state = _read(Path(path), mmap=True)
     return {
         "frames": int(state["frames"]),
         "episodes": int(state["agent"].get("episodes", 0)),
         "wall_s": float(state.get("wall_s", 0.0)),
+        "machine": str(state.get("machine", "")),
     }
 
 

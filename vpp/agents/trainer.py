@@ -47,7 +47,7 @@ from torchrl.collectors import AsyncCollector, Collector, MultiAsyncCollector
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
-from vpp.agents.checkpoint import checkpoint_info, load_checkpoint, save_checkpoint
+from vpp.agents.checkpoint import checkpoint_info, load_checkpoint, machine, save_checkpoint
 from vpp.agents.dqn import DQNAgent
 from vpp.envs.keys import KEYS
 
@@ -250,7 +250,8 @@ def train(
     elapsed = time.perf_counter() - start
     fps = (frames - start_frames) / max(1e-9, elapsed)
     timing["other_s"] = max(0.0, elapsed - timing["collect_s"] - timing["store_s"] - timing["learn_s"])
-    summary.update(frames=frames, episodes=agent.episodes, wall_s=wall(), fps=fps, timing=timing, **metrics)
+    summary.update(frames=frames, episodes=agent.episodes, wall_s=wall(), machine=machine(agent.device))
+    summary.update(fps=fps, timing=timing, **metrics)
     if recent_cov:
         summary["recent_roi_coverage"] = sum(recent_cov) / len(recent_cov)
     return summary
