@@ -61,11 +61,17 @@ train:
   sync_every: 1        # learner updates between weight pushes (ray; async shares CPU weights in memory)
   threads: null        # learner torch threads (null: default; async: the cores the workers leave)
   ray_address: null    # collector=ray: a cluster address ("auto"); null starts a local Ray
+  validate_every: null # frames between validations of the greedy policy (below); the best is kept as checkpoints/best.pt
 
 eval:
   episodes: 4          # one episode per environment, the same scenes for every policy
   steps: 200
   seed: 1000
+
+validation:            # with train.validate_every: the greedy policy's ROI coverage (observable cells) on the same episodes each time
+  episodes: 8
+  steps: 300
+  seed: 2000           # episodes of their own: not vpp-eval's (seed 0) nor the closing evaluation's (eval.seed)
 
 hydra:
   run:

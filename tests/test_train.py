@@ -39,6 +39,27 @@ def test_smoke_run_writes_metrics_checkpoint_plot_and_summary(tmp_path):
     assert (tmp_path / "coverage.png").stat().st_size > 10_000
 
 
+def test_validation_keeps_the_best_greedy_policy_and_its_score_is_that_policys(tmp_path):
+    from vpp.evaluate import learned_policy
+    from vpp.evaluation.runner import run_episodes
+    from vpp.make import env_from_config
+
+    cfg = _cfg("train.validate_every=40", "validation.episodes=2", "validation.steps=6")
+    (tmp_path / ".hydra").mkdir()
+    OmegaConf.save(cfg, tmp_path / ".hydra" / "config.yaml")  # where vpp-eval finds a checkpoint's config
+    summary = run(cfg, tmp_path)
+    logged = (tmp_path / "train" / "scalars" / "validation_score.csv").read_text().split()
+    scores = {int(row.split(",")[0]): float(row.split(",")[1]) for row in logged}
+    assert sorted(scores) == [40, 80, 120]
+    best = max(scores, key=scores.get)
+    assert summary["best"] == {"frames": best, "score": pytest.approx(scores[best])}
+    # the recorded score is the kept policy's greedy coverage on the validation episodes
+    env = env_from_config(cfg, num_envs=2, max_steps=6, seed=int(cfg.validation.seed), scene_pool=None)
+    policy = learned_policy(tmp_path / "checkpoints" / "best.pt", env)
+    again = float(run_episodes(env, policy, 6)["roi_observable"][:, -1].mean())
+    assert again == pytest.approx(scores[best], abs=1e-6)
+
+
 def _online_weights(state: dict) -> dict[str, torch.Tensor]:
     return {k: v for k, v in state["agent"]["loss"].items() if k.startswith("value_network_params")}
 

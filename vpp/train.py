@@ -91,6 +91,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     if cfg.get("init_from") and not resuming:  # a resumed fine-tune continues from its own checkpoint
         init_networks(agent, network_weights(str(cfg.init_from), env), cfg.init_from)
     logger = _logger(cfg, out_dir)
+    validation = cfg.validation
     summary = train(
         env,
         agent,
@@ -101,6 +102,9 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
         resume=bool(cfg.resume),
         env_factory=functools.partial(env_for_worker, OmegaConf.to_container(cfg, resolve=True)),
         seed=int(cfg.seed),
+        validate=functools.partial(
+            _validation_score, cfg, agent, int(validation.episodes), int(validation.steps), int(validation.seed)
+        ),
     )
     env.close()
 
@@ -129,6 +133,16 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
         print(f"{name:<20} {values[KEYS.roi_observable]:>17.3f} {values[KEYS.occupied_observable]:>22.3f}")
     print(f"results in {out_dir}")
     return summary
+
+
+def _validation_score(cfg: DictConfig, agent: DQNAgent, episodes: int, steps: int, seed: int) -> float:
+    """The agent's greedy policy's mean ROI coverage of observable cells after ``steps``
+    steps, on ``episodes`` episodes drawn from ``seed`` (a fresh env: the same every time)."""
+    env = env_from_config(cfg, num_envs=episodes, max_steps=steps, seed=seed, scene_pool=None)
+    try:
+        return float(run_episodes(env, agent.actor, steps)[KEYS.roi_observable][:, -1].mean())
+    finally:
+        env.close()
 
 
 @hydra.main(version_base="1.3", config_path="pkg://vpp.conf", config_name="train")

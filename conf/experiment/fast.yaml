@@ -31,6 +31,10 @@ train:
   checkpoint_every: 10000
   keep_every: 20000
   log_every: 1000
+  # the greedy policy on 8 validation episodes every 10,000 frames (67 s each on 2 loaded cores), the
+  # best kept as checkpoints/best.pt: evaluated policies swing between 0.53 and 0.87 ROI
+  # coverage from one kept checkpoint to the next (docs: networks and learning)
+  validate_every: 10000
 eval:
   episodes: 30
   steps: 400

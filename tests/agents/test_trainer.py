@@ -169,3 +169,40 @@ def test_training_on_cuda_with_bf16_and_uint8_maps(tmp_path, collector):
     )
     assert summary["frames"] == 40 and agent.updates == 40 - 6
     assert agent.buffer.storage._storage["observation_map"].device.type == "cuda"
+
+
+def _validated(tmp_path, scores, total_frames=40, resume=False):
+    """A run validated every 8 frames, each validation returning the next of ``scores``."""
+    factory = _factory()
+    env = factory(seed=0)
+    agent = _agent(env)
+    fields = {"checkpoint_every": 1000, "log_every": 1000, "progress": False, "validate_every": 8}
+    config = TrainConfig(total_frames=total_frames, **fields)
+    seen = iter(scores)
+    summary = train(
+        env, agent, ["observation_map", "pose_history"], config, tmp_path, resume=resume, validate=lambda: next(seen)
+    )
+    env.close()
+    return summary
+
+
+def test_the_best_validated_policy_is_kept_beside_the_last(tmp_path):
+    # validations at 8, 16, 24, 32, 40 frames; the best score comes at 24
+    summary = _validated(tmp_path, [0.2, 0.5, 0.9, 0.4, 0.6])
+    assert summary["best"] == {"frames": 24, "score": 0.9}
+    assert checkpoint_info(tmp_path / "checkpoints" / "best.pt")["frames"] == 24
+    assert summary["timing"]["validate_s"] >= 0
+    # a resumed run goes on from the record: 0.8 at 48 frames does not beat 0.9
+    resumed = _validated(tmp_path, [0.8], total_frames=48, resume=True)
+    assert resumed["best"] == {"frames": 24, "score": 0.9}
+    fresh = _validated(tmp_path, [0.1, 0.3, 0.2, 0.1, 0.1])  # a fresh run in the same folder starts over
+    assert fresh["best"] == {"frames": 16, "score": 0.3}
+    assert checkpoint_info(tmp_path / "checkpoints" / "best.pt")["frames"] == 16
+
+
+def test_validating_without_a_validation_is_refused(tmp_path):
+    env = _factory()(seed=0)
+    config = TrainConfig(total_frames=8, progress=False, validate_every=4)
+    with pytest.raises(ValueError, match="validate_every"):
+        train(env, _agent(env), ["observation_map", "pose_history"], config, tmp_path)
+    env.close()

@@ -29,11 +29,17 @@ checkpoint (:mod:`vpp.agents.checkpoint`) is written atomically every
 ``checkpoint_every`` frames and at the end, and :func:`train` with ``resume=True``
 continues from the last one (the frame count, networks, optimiser, schedules and RNG
 states; episodes in flight when the run stopped start afresh).
+
+With ``validate_every`` and a ``validate`` callable (the policy's score on fixed
+validation episodes), the policy is scored every so many frames and the best one so far
+kept as ``checkpoints/best.pt``: a DQN policy's quality swings between checkpoints 20,000
+frames apart (docs: networks and learning), so the last one is not the one to keep.
 """
 
 from __future__ import annotations
 
 import functools
+import json
 import math
 import os
 import time
@@ -77,6 +83,8 @@ class TrainConfig:
         threads: torch threads of the learner (``None``: torch's default with ``sync``,
             the cores the workers leave free with ``async``).
         ray_address: the Ray cluster to join (``None``: a local Ray instance).
+        validate_every: frames between validations (``None``: none); needs :func:`train`'s
+            ``validate``. The best-scoring policy is kept as ``checkpoints/best.pt``.
     """
 
     total_frames: int = 20_000
@@ -91,6 +99,7 @@ class TrainConfig:
     sync_every: int = 1
     threads: int | None = None
     ray_address: str | None = None
+    validate_every: int | None = None
 
     def __post_init__(self) -> None:
         if self.total_frames < 1 or self.checkpoint_every < 1 or self.log_every < 1:
@@ -103,6 +112,8 @@ class TrainConfig:
             )
         if self.keep_every is not None and self.keep_every < 1:
             raise ValueError(f"train config: keep_every must be >= 1 or null, got {self.keep_every!r}")
+        if self.validate_every is not None and self.validate_every < 1:
+            raise ValueError(f"train config: validate_every must be >= 1 or null, got {self.validate_every!r}")
 
     def learner_threads(self) -> int | None:
         """Torch threads for the learner: as set, or the cores ``async`` workers leave free."""
@@ -131,6 +142,7 @@ def train(
     env_factory: Callable[..., EnvBase] | None = None,
     seed: int = 0,
     timing: dict[str, float] | None = None,
+    validate: Callable[[], float] | None = None,
 ) -> dict:
     """Train ``agent`` on ``env``; returns the last metrics (frames, episodes, coverage)
     and ``timing``: seconds spent waiting for the collector, storing, learning and the rest.
@@ -150,7 +162,16 @@ def train(
         seed: the workers' base seed (``async``, ``ray``).
         timing: a dict the seconds per part are added to as the run goes (so that a
             benchmark can read them at any batch); a fresh one by default.
+        validate: the agent's current policy's score on fixed validation episodes (higher
+            is better), called every ``config.validate_every`` frames; logged as
+            ``validation_score``, and the best so far is kept as ``checkpoints/best.pt``
+            (its frames and score in ``checkpoints/best.json``, which a resumed run reads).
+
+    Raises:
+        ValueError: when ``config.validate_every`` is set and ``validate`` is not.
     """
+    if config.validate_every is not None and validate is None:
+        raise ValueError("train config: validate_every is set but no validate callable was given")
     out_dir = Path(out_dir)
     ckpt_path = out_dir / "checkpoints" / "last.pt"
     frames, wall_before = 0, 0.0
@@ -184,6 +205,9 @@ def train(
     next_log = frames + config.log_every
     next_ckpt = frames + config.checkpoint_every
     next_keep = (frames // config.keep_every + 1) * config.keep_every if config.keep_every else math.inf
+    every = config.validate_every
+    next_validate = (frames // every + 1) * every if every else math.inf
+    best = _Best(out_dir / "checkpoints", carry_on=resume)
     start, start_frames = time.perf_counter(), frames
     metrics: dict[str, float] = {}
     timing = {} if timing is None else timing
@@ -241,6 +265,14 @@ def train(
                 kept = ckpt_path.with_name(f"frames_{next_keep}.pt")
                 next_keep += config.keep_every
                 save_checkpoint(kept, agent, frames, wall_s=wall())
+            if frames >= next_validate:
+                next_validate += every
+                tick = time.perf_counter()
+                score = float(validate())
+                timing["validate_s"] = timing.get("validate_s", 0.0) + time.perf_counter() - tick
+                _log(logger, frames, {"validation_score": score})
+                if best.improved_by(score):
+                    best.keep(agent, frames, score, wall())
             if on_batch is not None:
                 on_batch(frames)
     finally:
@@ -249,12 +281,35 @@ def train(
     save_checkpoint(ckpt_path, agent, frames, save_buffer=config.save_buffer, wall_s=wall())
     elapsed = time.perf_counter() - start
     fps = (frames - start_frames) / max(1e-9, elapsed)
-    timing["other_s"] = max(0.0, elapsed - timing["collect_s"] - timing["store_s"] - timing["learn_s"])
+    parts = ("collect_s", "store_s", "learn_s", "validate_s")
+    timing["other_s"] = max(0.0, elapsed - sum(timing.get(part, 0.0) for part in parts))
     summary.update(frames=frames, episodes=agent.episodes, wall_s=wall(), machine=machine(agent.device))
     summary.update(fps=fps, timing=timing, **metrics)
     if recent_cov:
         summary["recent_roi_coverage"] = sum(recent_cov) / len(recent_cov)
+    if best.record:
+        summary["best"] = best.record
     return summary
+
+
+class _Best:
+    """The best-validated policy of a run: ``best.pt`` and ``best.json`` (its frames and
+    score) in ``folder``, both written atomically; a resumed run goes on from the record."""
+
+    def __init__(self, folder: Path, carry_on: bool) -> None:
+        self.path, self.record_path = folder / "best.pt", folder / "best.json"
+        known = carry_on and self.record_path.is_file()  # a fresh run ignores an old run's record
+        self.record: dict = json.loads(self.record_path.read_text()) if known else {}
+
+    def improved_by(self, score: float) -> bool:
+        return not self.record or score > float(self.record["score"])
+
+    def keep(self, agent: DQNAgent, frames: int, score: float, wall_s: float) -> None:
+        save_checkpoint(self.path, agent, frames, wall_s=wall_s)
+        self.record = {"frames": int(frames), "score": float(score)}
+        tmp = self.record_path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(self.record))
+        os.replace(tmp, self.record_path)
 
 
 def _make_collector(
