@@ -217,6 +217,9 @@ def test_vpp_eval_runs_in_the_robot_arm_env(tmp_path):
     assert 0.0 <= random["occupied_coverage"] <= 1.0
     for key in ("fruit_covered_volume", "fruit_roi_percentage", "fruit_true_roi_keys", "sim_time"):
         assert key in random and key in summary["policies"]["rvp"]  # the fruit metrics, per step
+    # and over simulated time: three steps of a trial cover little of its 120 s
+    assert 0.0 <= random["fruit_covered_volume_time_auc"] <= random["fruit_covered_volume"]
+    assert random["steps_taken"] == 3
     header = (tmp_path / "steps.csv").read_text().splitlines()[0]
     assert header.endswith(",".join(("sim_time", *FRUIT_KEYS)))
     for png in ("trajectory.png", "fruits.png"):

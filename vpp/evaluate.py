@@ -207,7 +207,8 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
         "command": command,
         **trained,
     }
-    summary = write_results(out_dir, results, meta)
+    budget = float(cfg.env.arm.time_budget) if _is_arm(cfg) else None
+    summary = write_results(out_dir, results, meta, time_budget=budget)
     curves = {name: {k: r[k] for k in (KEYS.roi_observable, KEYS.occupied_observable)} for name, r in results.items()}
     plot_coverage_curves(curves, out_dir / "coverage.png", title=f"{cfg.episodes} episodes of {cfg.steps} steps")
     if _is_arm(cfg):  # the paper's Fig. 7b-d: fruit metrics against simulated time
@@ -215,7 +216,6 @@ def run(cfg: DictConfig, out_dir: Path, command: str = "vpp-eval") -> dict:
             name: {k: v for k, v in r.items() if k == "sim_time" or k.startswith("fruit_")}
             for name, r in results.items()
         }
-        budget = float(cfg.env.arm.time_budget)
         title = f"{cfg.episodes} trials of {budget:g} s, arm env"
         plot_fruit_curves(fruit_curves, out_dir / "fruits.png", title=title, time_limit=budget)
     first = next(iter(results))

@@ -510,10 +510,12 @@ def _merged(runs: list[tuple[Path, dict]]) -> dict:
     return {"meta": meta, "policies": policies}
 
 
-#: The fruit metrics of the arm table, in its column order (a subset of FRUIT_KEYS).
+#: The fruit metrics of the arm table, in its column order (FRUIT_KEYS and their areas over time).
 ARM_COLUMNS = (
     "fruit_covered_volume",
+    "fruit_covered_volume_time_auc",
     "fruit_roi_percentage",
+    "fruit_roi_percentage_time_auc",
     "fruit_true_roi_keys",
     "fruit_false_roi_keys",
     "fruit_volume_accuracy_rvp",
@@ -530,22 +532,57 @@ def _arm_cell(figures: dict, key: str) -> str:
     return f"{figures[key]:.{digits}f} ± {figures[key + '_ci']:.{digits}f}"
 
 
-def _arm(summary: dict) -> list[str]:
+def _with_time_areas(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
+    """``runs`` with each fruit metric's area over simulated time in every row: a run made
+    before ``vpp-eval`` reported it has it computed from its ``steps.csv``, as
+    :func:`vpp.evaluation.runner.summarise` computes it."""
+    from vpp.evaluation.metrics import area_over_time, mean_ci
+    from vpp.evaluation.runner import TIME_AUC_KEYS
+
+    done = []
+    for run_dir, summary in runs:
+        budget = _time_budget(run_dir)
+        lacking = budget and any(f"{TIME_AUC_KEYS[0]}_time_auc" not in s for s in summary["policies"].values())
+        if lacking:
+            curves = _step_curves([(run_dir, summary)], ("sim_time", *TIME_AUC_KEYS))
+            policies = {}
+            for label, s in summary["policies"].items():
+                areas = {}
+                times = curves[label]["sim_time"]
+                for key in TIME_AUC_KEYS:
+                    areas[f"{key}_time_auc"], areas[f"{key}_time_auc_ci"] = mean_ci(
+                        area_over_time(curves[label][key], times, budget)
+                    )
+                if "steps_taken" not in s:  # the step that brought the trial's final time
+                    reached = (times == times[:, -1:]).long().argmax(dim=1) + 1
+                    areas["steps_taken"] = float(reached.double().mean())
+                policies[label] = {**s, **areas}
+            summary = {**summary, "policies": policies}
+        done.append((run_dir, summary))
+    return done
+
+
+def _arm(summary: dict, budget: float | None) -> list[str]:
     meta = summary["meta"]  # commands already portable (_merged)
+    over = f"{budget:g} s" if budget else "the trial"
     lines = [
         meta["commands_md"],
         "",
         f"{meta['episodes']} trials; fruit metrics at the end of each trial (its time budget or "
-        f"{meta['steps']} steps), mean ± 95 % CI. The paper reports these as curves only (its Fig. 7b-d): "
+        f"{meta['steps']} steps), mean ± 95 % CI. *Area over {over}*: the metric's mean over the "
+        "trial's simulated seconds (1 = all of it from the first second), what \"more fruit volume, "
+        'sooner" reads. The paper reports these as curves only (its Fig. 7b-d): '
         "the learned policy finds more fruit volume sooner than the sampling planner.",
         "",
-        "| policy | covered fruit volume | fruits found (0.20 m) | true ROI cells | false ROI cells "
-        "| volume accuracy (original) | simulated time (s) | collisions |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| policy | covered fruit volume | its area over {over} | fruits found (0.20 m) | its area over {over} "
+        "| true ROI cells | false ROI cells | volume accuracy (original) | simulated time (s) | steps | collisions |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, s in summary["policies"].items():
         cells = [_arm_cell(s, k) for k in ARM_COLUMNS]
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {s['sim_time']:.0f} | {s['collisions']:.0f} |")
+        steps = s.get("steps_taken")
+        tail = f" | {s['sim_time']:.0f} | {steps:.0f} | " if steps is not None else f" | {s['sim_time']:.0f} | - | "
+        lines.append(f"| {label} | " + " | ".join(cells) + tail + f"{s['collisions']:.0f} |")
     return lines + _notes(summary)
 
 
@@ -640,8 +677,9 @@ def results_page(
             body += [*_task_heading(task)[:2], *_generalisation(table, task, run_dir), ""]
     arms = [(path, _read(path / "summary.json"), names) for path, names in map(_spec, _paths(arm))]
     if arms:
-        runs = [(path, _select(summary, names, path)) for path, summary, names in arms]
-        body += ["## The robot-arm experiment (the paper's Fig. 7b-d)", "", *_arm(_merged(runs)), ""]
+        runs = _with_time_areas([(path, _select(summary, names, path)) for path, summary, names in arms])
+        table = _arm(_merged(runs), _time_budget(runs[0][0]))
+        body += ["## The robot-arm experiment (the paper's Fig. 7b-d)", "", *table, ""]
         body += [("fruits", runs)]
     out.parent.mkdir(parents=True, exist_ok=True)
     for item in body:

@@ -229,6 +229,29 @@ def test_arm_runs_of_the_same_trials_are_joined_and_others_refused(tmp_path):
         results_page(tmp_path / "eval", arm=[old, other], out=tmp_path / "r.md")
 
 
+def test_the_arm_table_reads_each_fruit_metric_over_simulated_time(tmp_path):
+    # a run made before vpp-eval reported the areas: they come from its steps.csv (values
+    # 0.02 t at 12 t seconds, t = 1..5, a 60-s budget: 0.02 x 12 x (1 + 2 + 3 + 4) / 60 = 0.04)
+    run = _arm_run(tmp_path / "arm", ["rvp"], covered=0.1)
+    (run / ".hydra").mkdir()
+    (run / ".hydra" / "config.yaml").write_text("env:\n  type: arm\n  arm:\n    time_budget: 60.0\n")
+    comparison = _comparison(tmp_path / "eval")
+    arm = results_page(comparison, arm=run, out=tmp_path / "r.md").read_text()
+    arm = arm.split("## The robot-arm experiment")[1]
+    assert "its area over 60 s" in arm
+    assert "| rvp | 0.100 ± 0.010 | 0.040 ± 0.000 | 0.100 ± 0.010 | 0.040 ± 0.000 |" in arm
+    assert "| 60 | 5 | 3 |" in arm  # simulated seconds, steps until done, collisions
+    # a run that reports them is shown as it reports them
+    summary = json.loads((run / "summary.json").read_text())
+    summary["policies"]["rvp"] |= {"fruit_covered_volume_time_auc": 0.5, "fruit_covered_volume_time_auc_ci": 0.1}
+    summary["policies"]["rvp"] |= {"fruit_roi_percentage_time_auc": 0.6, "fruit_roi_percentage_time_auc_ci": 0.1}
+    summary["policies"]["rvp"]["steps_taken"] = 4.0
+    (run / "summary.json").write_text(json.dumps(summary))
+    arm = results_page(comparison, arm=run, out=tmp_path / "r.md").read_text()
+    assert "| rvp | 0.100 ± 0.010 | 0.500 ± 0.100 | 0.100 ± 0.010 | 0.600 ± 0.100 |" in arm
+    assert "| 60 | 4 | 3 |" in arm
+
+
 def test_arm_runs_with_the_same_policy_label_are_refused_naming_it_and_both_runs(tmp_path):
     # Two rows of one label (say, an old and a new checkpoint): neither may replace the other unseen.
     old = _arm_run(tmp_path / "old", ["learned (eps 0.15)", "rvp"], covered=0.1)

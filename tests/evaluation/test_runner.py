@@ -28,6 +28,7 @@ def test_episodes_that_all_end_early_stop_the_rollout_and_hold_their_final_value
     # a step cap of 4 truncates every episode at step 4; 12 steps are asked for
     records = _records(chunk=2, steps=12, max_steps=4)
     assert records["roi_observable"].shape == (2, 12)
+    assert records["steps_taken"].tolist() == [4, 4]
     for key in ("roi_observable", "path_length", "pose"):
         held = records[key][:, 3:]
         assert torch.equal(held, records[key][:, 3:4].expand_as(held)), key

@@ -24,12 +24,14 @@ from tqdm.auto import tqdm
 from vpp.envs.base import ViewPlanningEnv
 from vpp.envs.keys import COVERAGE_KEYS, KEYS
 from vpp.evaluation.fruits import FRUIT_KEYS, env_fruit_metrics
-from vpp.evaluation.metrics import area_under_curve, mean_ci
+from vpp.evaluation.metrics import area_over_time, area_under_curve, mean_ci
 
 __all__ = ["run_episodes", "summarise", "write_results"]
 
 #: What the arm env adds to the records: its clock and the fruit metrics.
 _ARM_KEYS = (KEYS.sim_time, *FRUIT_KEYS)
+#: The fruit metrics whose area over simulated time :func:`summarise` reports.
+TIME_AUC_KEYS = ("fruit_covered_volume", "fruit_roi_percentage")
 
 
 class _Timed:
@@ -65,7 +67,9 @@ def run_episodes(
 
     Returns ``(episodes, steps)`` tensors: each coverage key, ``new_free``, ``collision``,
     ``path_length`` (cumulative metres), ``decision_ms`` (per env, per step), and
-    ``pose`` ``(episodes, steps, 6)``. A terminated episode keeps its final values.
+    ``pose`` ``(episodes, steps, 6)``, and ``steps_taken`` ``(episodes,)``: the steps each
+    episode played until it was done (all of them for one that never was). A terminated
+    episode keeps its final values.
 
     The episodes are rolled out ``chunk`` steps at a time, and stop once every one of them
     is done: the arm env's time budget ends its trials hundreds of steps before a step cap
@@ -146,11 +150,17 @@ def run_episodes(
         if key in out:
             held = out[key].gather(1, last[:, None]).expand_as(out[key])
             out[key] = torch.where(ended, held, out[key])
+    out["steps_taken"] = last + 1  # (episodes,): the steps each episode played until done
     return out
 
 
-def summarise(records: Mapping[str, torch.Tensor]) -> dict[str, float]:
-    """Per-policy figures: final coverage (observable and all), AUC, means with 95 % CI."""
+def summarise(records: Mapping[str, torch.Tensor], time_budget: float | None = None) -> dict[str, float]:
+    """Per-policy figures: final coverage (observable and all), AUC, means with 95 % CI.
+
+    With ``sim_time`` in the records and a ``time_budget`` (the arm env's seconds), also
+    the area under each fruit metric over simulated time (``<key>_time_auc``,
+    :func:`~vpp.evaluation.metrics.area_over_time`): what "more fruit volume, sooner" reads.
+    """
     summary: dict[str, float] = {}
     for name, key in ((KEYS.roi, KEYS.roi_observable), (KEYS.occupied, KEYS.occupied_observable)):
         mean, half = mean_ci(records[key][:, -1])
@@ -161,17 +171,30 @@ def summarise(records: Mapping[str, torch.Tensor]) -> dict[str, float]:
     for key in _ARM_KEYS:
         if key in records:
             summary[key], summary[f"{key}_ci"] = mean_ci(records[key][:, -1])
+    if time_budget is not None and KEYS.sim_time in records:
+        for key in TIME_AUC_KEYS:
+            if key in records:
+                area = area_over_time(records[key], records[KEYS.sim_time], time_budget)
+                summary[f"{key}_time_auc"], summary[f"{key}_time_auc_ci"] = mean_ci(area)
     summary["collisions"] = mean_ci(records[KEYS.collision].sum(1).double())[0]
     summary["path_length_m"] = mean_ci(records["path_length"][:, -1])[0]
     summary["free_cells"] = mean_ci(records[KEYS.new_free].sum(1).double())[0]
     summary["decision_ms"] = float(records["decision_ms"].mean())
+    if "steps_taken" in records:
+        summary["steps_taken"] = mean_ci(records["steps_taken"].double())[0]
     summary["episodes"] = int(records[KEYS.roi_observable].shape[0])
     summary["steps"] = int(records[KEYS.roi_observable].shape[1])
     return summary
 
 
-def write_results(out_dir: str | Path, results: Mapping[str, Mapping[str, torch.Tensor]], meta: dict) -> dict:
-    """Write ``steps.csv``, ``summary.json`` and ``results.md``; returns the summary."""
+def write_results(
+    out_dir: str | Path,
+    results: Mapping[str, Mapping[str, torch.Tensor]],
+    meta: dict,
+    time_budget: float | None = None,
+) -> dict:
+    """Write ``steps.csv``, ``summary.json`` and ``results.md``; returns the summary.
+    ``time_budget``: as :func:`summarise` (the arm env's seconds per trial)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     columns = [*COVERAGE_KEYS, KEYS.new_free, KEYS.collision, "path_length", "decision_ms"]
@@ -184,7 +207,8 @@ def write_results(out_dir: str | Path, results: Mapping[str, Mapping[str, torch.
             for e in range(episodes):
                 for t in range(steps):
                     writer.writerow([policy, e, t + 1, *(float(records[c][e, t]) for c in columns)])
-    summary = {"meta": meta, "policies": {name: summarise(records) for name, records in results.items()}}
+    policies = {name: summarise(records, time_budget) for name, records in results.items()}
+    summary = {"meta": meta, "policies": policies}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     lines = [
         "| policy | ROI coverage | occupied coverage | ROI AUC | collisions | path (m) | decision (ms) |",
