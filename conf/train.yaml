@@ -72,6 +72,7 @@ validation:            # with train.validate_every: the greedy policy's ROI cove
   episodes: 8
   steps: 300
   seed: 2000           # episodes of their own: not vpp-eval's (seed 0) nor the closing evaluation's (eval.seed)
+  backtrack_mask: null # true: validate with env.backtrack_mask (a masked agent), as its evaluation will run; null: as env
 
 hydra:
   run:

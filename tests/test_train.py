@@ -44,7 +44,9 @@ def test_validation_keeps_the_best_greedy_policy_and_its_score_is_that_policys(t
     from vpp.evaluation.runner import run_episodes
     from vpp.make import env_from_config
 
-    cfg = _cfg("train.validate_every=40", "validation.episodes=2", "validation.steps=6")
+    cfg = _cfg(
+        "train.validate_every=40", "validation.episodes=2", "validation.steps=6", "validation.backtrack_mask=true"
+    )
     (tmp_path / ".hydra").mkdir()
     OmegaConf.save(cfg, tmp_path / ".hydra" / "config.yaml")  # where vpp-eval finds a checkpoint's config
     summary = run(cfg, tmp_path)
@@ -54,7 +56,8 @@ def test_validation_keeps_the_best_greedy_policy_and_its_score_is_that_policys(t
     best = max(scores, key=scores.get)
     assert summary["best"] == {"frames": best, "score": pytest.approx(scores[best])}
     # the recorded score is the kept policy's greedy coverage on the validation episodes
-    env = env_from_config(cfg, num_envs=2, max_steps=6, seed=int(cfg.validation.seed), scene_pool=None)
+    seed = int(cfg.validation.seed)
+    env = env_from_config(cfg, num_envs=2, max_steps=6, seed=seed, scene_pool=None, backtrack_mask=True)
     policy = learned_policy(tmp_path / "checkpoints" / "best.pt", env)
     again = float(run_episodes(env, policy, 6)["roi_observable"][:, -1].mean())
     assert again == pytest.approx(scores[best], abs=1e-6)

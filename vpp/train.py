@@ -102,9 +102,7 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
         resume=bool(cfg.resume),
         env_factory=functools.partial(env_for_worker, OmegaConf.to_container(cfg, resolve=True)),
         seed=int(cfg.seed),
-        validate=functools.partial(
-            _validation_score, cfg, agent, int(validation.episodes), int(validation.steps), int(validation.seed)
-        ),
+        validate=functools.partial(_validation_score, cfg, agent, validation),
     )
     env.close()
 
@@ -135,10 +133,17 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     return summary
 
 
-def _validation_score(cfg: DictConfig, agent: DQNAgent, episodes: int, steps: int, seed: int) -> float:
-    """The agent's greedy policy's mean ROI coverage of observable cells after ``steps``
-    steps, on ``episodes`` episodes drawn from ``seed`` (a fresh env: the same every time)."""
-    env = env_from_config(cfg, num_envs=episodes, max_steps=steps, seed=seed, scene_pool=None)
+def _validation_score(cfg: DictConfig, agent: DQNAgent, validation: DictConfig) -> float:
+    """The agent's greedy policy's mean ROI coverage of observable cells after
+    ``validation.steps`` steps, on ``validation.episodes`` episodes drawn from
+    ``validation.seed`` (a fresh env: the same every time), with the backtrack mask where
+    ``validation.backtrack_mask`` says so."""
+    steps, overrides = int(validation.steps), {}
+    if validation.get("backtrack_mask") is not None:
+        overrides["backtrack_mask"] = bool(validation.backtrack_mask)
+    env = env_from_config(
+        cfg, num_envs=int(validation.episodes), max_steps=steps, seed=int(validation.seed), scene_pool=None, **overrides
+    )
     try:
         return float(run_episodes(env, agent.actor, steps)[KEYS.roi_observable][:, -1].mean())
     finally:

@@ -35,6 +35,8 @@ train:
   # best kept as checkpoints/best.pt: evaluated policies swing between 0.53 and 0.87 ROI
   # coverage from one kept checkpoint to the next (docs: networks and learning)
   validate_every: 10000
+validation:
+  backtrack_mask: true        # as its policies are evaluated (vpp-eval env.backtrack_mask=true): a greedy policy without it loops
 eval:
   episodes: 30
   steps: 400
