@@ -48,6 +48,7 @@ import csv
 import json
 import shlex
 import shutil
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -331,6 +332,27 @@ def _spec(entry: str | Path) -> tuple[Path, list[str] | None]:
     return Path(path), chosen
 
 
+def _distinct_learned(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
+    """``runs`` with a learned row label that several runs share (two checkpoints on the
+    same episodes) suffixed with its checkpoint's frames: ``learned, masked, 60,000 frames``.
+    The row's label in its ``steps.csv`` is kept in ``meta.original_labels``."""
+    shared = Counter(label for _, s in runs for label in s["policies"] if _policy_name(label) == "learned")
+    out = []
+    for run_dir, summary in runs:
+        frames = (summary["meta"].get("checkpoint") or {}).get("frames")
+        renamed = {
+            label: f"{label}, {int(frames):,} frames"
+            for label in summary["policies"]
+            if frames and shared[label] > 1 and _policy_name(label) == "learned"
+        }
+        if renamed:
+            policies = {renamed.get(label, label): row for label, row in summary["policies"].items()}
+            meta = {**summary["meta"], "original_labels": {new: old for old, new in renamed.items()}}
+            summary = {**summary, "meta": meta, "policies": policies}
+        out.append((run_dir, summary))
+    return out
+
+
 def _policy_name(label: str) -> str:
     """The policy a row label is of: ``learned (eps 0.15), masked`` -> ``learned``."""
     return label.split(" (")[0].split(",")[0]
@@ -411,7 +433,8 @@ def _step_curves(runs: list[tuple[Path, dict]], keys: Sequence[str]) -> dict:
             raise ValueError(
                 f"results page: {path} does not exist (the plot of joined or picked rows is drawn from it)"
             )
-        wanted = set(summary["policies"])
+        original = summary["meta"].get("original_labels", {})  # a row relabelled on the page
+        wanted = {original.get(label, label) for label in summary["policies"]}
         values: dict[str, dict[int, list[list[float]]]] = {}
         with open(path, newline="") as f:
             reader = csv.DictReader(f)
@@ -423,9 +446,10 @@ def _step_curves(runs: list[tuple[Path, dict]], keys: Sequence[str]) -> dict:
                     episodes = values.setdefault(row["policy"], {})
                     episodes.setdefault(int(row["episode"]), []).append([float(row[k]) for k in keys])
         for label in summary["policies"]:
-            if label not in values:
-                raise ValueError(f"results page: {path} has no steps of policy {label!r}")
-            steps = torch.tensor([values[label][e] for e in sorted(values[label])])  # (episodes, steps, keys)
+            row = original.get(label, label)
+            if row not in values:
+                raise ValueError(f"results page: {path} has no steps of policy {row!r}")
+            steps = torch.tensor([values[row][e] for e in sorted(values[row])])  # (episodes, steps, keys)
             curves[label] = {k: steps[..., i] for i, k in enumerate(keys)}
     return curves
 
@@ -620,7 +644,7 @@ def _by_task(runs: list[tuple[Path, str, dict, list[str] | None]]) -> dict[str, 
     tasks: dict[str, list[tuple[Path, dict]]] = {}
     for run_dir, task, summary, names in runs:
         tasks.setdefault(task, []).append((run_dir, _select(summary, names, run_dir)))
-    return tasks
+    return {task: _distinct_learned(task_runs) for task, task_runs in tasks.items()}
 
 
 def _shown_whole(runs: list[tuple[Path, dict]]) -> bool:
@@ -677,7 +701,8 @@ def results_page(
             body += [*_task_heading(task)[:2], *_generalisation(table, task, run_dir), ""]
     arms = [(path, _read(path / "summary.json"), names) for path, names in map(_spec, _paths(arm))]
     if arms:
-        runs = _with_time_areas([(path, _select(summary, names, path)) for path, summary, names in arms])
+        runs = _distinct_learned([(path, _select(summary, names, path)) for path, summary, names in arms])
+        runs = _with_time_areas(runs)
         table = _arm(_merged(runs), _time_budget(runs[0][0]))
         body += ["## The robot-arm experiment (the paper's Fig. 7b-d)", "", *table, ""]
         body += [("fruits", runs)]

@@ -256,7 +256,7 @@ def test_arm_runs_with_the_same_policy_label_are_refused_naming_it_and_both_runs
     # Two rows of one label (say, an old and a new checkpoint): neither may replace the other unseen.
     old = _arm_run(tmp_path / "old", ["learned (eps 0.15)", "rvp"], covered=0.1)
     new = _arm_run(tmp_path / "new", ["learned (eps 0.15)", "learned (eps 0.15), masked"], covered=0.3)
-    with pytest.raises(ValueError, match=r"'learned \(eps 0\.15\)'") as error:
+    with pytest.raises(ValueError, match=r"'learned \(eps 0\.15\)") as error:
         results_page(_comparison(tmp_path / "eval"), arm=[old, new], out=tmp_path / "r.md")
     assert str(old) in str(error.value) and str(new) in str(error.value)
     assert not (tmp_path / "r.md").exists()  # refused before the page is written
@@ -285,6 +285,36 @@ def _with_rows(run: Path, labels: list[str], roi: float, checkpoint: dict | None
         lines += [f'"{label}",{e},{t},0,0,{roi * t / 5},{0.3 * t / 5}' for e in range(2) for t in range(1, 6)]
     (run / "steps.csv").write_text("\n".join(lines) + "\n")
     return run
+
+
+def test_two_checkpoints_on_the_same_episodes_get_rows_named_by_their_frames(tmp_path, monkeypatch):
+    source = str(generator.ROOT / "outputs" / "runs" / "abs" / "checkpoints")
+    early = {"source": f"{source}/frames_60000.pt", "frames": 60000, "wall_s": 1800.0}
+    late = {"source": f"{source}/last.pt", "frames": 450000, "wall_s": 9000.0}
+    labels = ["learned (eps 0.15), masked"]
+    first = _with_rows(_comparison(tmp_path / "a", command="vpp-eval policy=learned"), labels, 0.8, early)
+    second = _with_rows(_comparison(tmp_path / "b", command="vpp-eval policy=learned"), labels, 0.7, late)
+    import vpp.viz
+
+    drawn = {}
+    real = vpp.viz.plot_coverage_curves
+
+    def spy(curves, path=None, title=None):
+        drawn.update({label: by_key["roi_observable"] for label, by_key in curves.items()})
+        return real(curves, path, title)
+
+    monkeypatch.setattr(vpp.viz, "plot_coverage_curves", spy)
+    text = results_page([first, second], out=tmp_path / "site" / "results.md").read_text()
+    assert "| learned (eps 0.15), masked, 60,000 frames | 0.800" in text
+    assert "| learned (eps 0.15), masked, 450,000 frames | 0.700" in text
+    assert text.count("*learned* rows: checkpoint") == 2
+    # each curve is read from its own run's steps.csv, where the row has its plain label
+    late_curve = drawn["learned (eps 0.15), masked, 450,000 frames"]
+    assert float(late_curve[0, -1]) == pytest.approx(0.7)
+    # one checkpoint evaluated twice still may not make two rows of one label
+    again = _with_rows(_comparison(tmp_path / "c", command="vpp-eval policy=learned"), labels, 0.7, late)
+    with pytest.raises(ValueError, match="450,000 frames"):
+        results_page([second, again], out=tmp_path / "again.md")
 
 
 def test_runs_of_one_task_make_one_table_of_the_picked_rows_and_its_plot_shows_exactly_them(tmp_path, monkeypatch):
