@@ -287,13 +287,8 @@ def _with_rows(run: Path, labels: list[str], roi: float, checkpoint: dict | None
     return run
 
 
-def test_two_checkpoints_on_the_same_episodes_get_rows_named_by_their_frames(tmp_path, monkeypatch):
-    source = str(generator.ROOT / "outputs" / "runs" / "abs" / "checkpoints")
-    early = {"source": f"{source}/frames_60000.pt", "frames": 60000, "wall_s": 1800.0}
-    late = {"source": f"{source}/last.pt", "frames": 450000, "wall_s": 9000.0}
-    labels = ["learned (eps 0.15), masked"]
-    first = _with_rows(_comparison(tmp_path / "a", command="vpp-eval policy=learned"), labels, 0.8, early)
-    second = _with_rows(_comparison(tmp_path / "b", command="vpp-eval policy=learned"), labels, 0.7, late)
+def _drawn_curves(monkeypatch) -> dict:
+    """What the page's coverage plots draw: ROI curve per row label, filled as they are drawn."""
     import vpp.viz
 
     drawn = {}
@@ -304,6 +299,17 @@ def test_two_checkpoints_on_the_same_episodes_get_rows_named_by_their_frames(tmp
         return real(curves, path, title)
 
     monkeypatch.setattr(vpp.viz, "plot_coverage_curves", spy)
+    return drawn
+
+
+def test_two_checkpoints_on_the_same_episodes_get_rows_named_by_their_frames(tmp_path, monkeypatch):
+    source = str(generator.ROOT / "outputs" / "runs" / "abs" / "checkpoints")
+    early = {"source": f"{source}/frames_60000.pt", "frames": 60000, "wall_s": 1800.0}
+    late = {"source": f"{source}/last.pt", "frames": 450000, "wall_s": 9000.0}
+    labels = ["learned (eps 0.15), masked"]
+    first = _with_rows(_comparison(tmp_path / "a", command="vpp-eval policy=learned"), labels, 0.8, early)
+    second = _with_rows(_comparison(tmp_path / "b", command="vpp-eval policy=learned"), labels, 0.7, late)
+    drawn = _drawn_curves(monkeypatch)
     text = results_page([first, second], out=tmp_path / "site" / "results.md").read_text()
     assert "| learned (eps 0.15), masked, 60,000 frames | 0.800" in text
     assert "| learned (eps 0.15), masked, 450,000 frames | 0.700" in text
@@ -325,16 +331,7 @@ def test_runs_of_one_task_make_one_table_of_the_picked_rows_and_its_plot_shows_e
     new = _with_rows(
         _comparison(tmp_path / "new", command="vpp-eval policy=learned"), ["learned (eps 0.15)"], 0.9, trained
     )
-    import vpp.viz
-
-    drawn = {}
-    real = vpp.viz.plot_coverage_curves
-
-    def spy(curves, path=None, title=None):
-        drawn.update({label: by_key["roi_observable"] for label, by_key in curves.items()})
-        return real(curves, path, title)
-
-    monkeypatch.setattr(vpp.viz, "plot_coverage_curves", spy)
+    drawn = _drawn_curves(monkeypatch)
     out = tmp_path / "site" / "results.md"
     text = results_page([f"{old}::random,rvp", new], out=out).read_text()
     table = text.split("### On the default task")[1]
