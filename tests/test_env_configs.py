@@ -139,8 +139,11 @@ def test_arm_p3d_preset_builds_the_p3d_env_in_the_arms_setting():
     assert td["next", "sim_time"].shape == (1, 3, 1)
     # the network reads what the arm env gives it: a policy trained here runs there
     arm_env = env_from_config(
-        _train_cfg("env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "env.num_envs=1")
+        _train_cfg(
+            "env=arm", "env.arm.resolution=0.04", "env.arm.image=[16,12]", "env.num_envs=1", "env.pose_absolute=true"
+        )
     )
+    assert cfg.env.pose_absolute  # the absolute pitch and height (vpp-eval env=arm env.pose_absolute=true)
     for key in ("observation_map", "pose_history"):
         assert env.observation_spec[key].shape == arm_env.observation_spec[key].shape, key
     assert env.action_spec.space.n == arm_env.action_spec.space.n

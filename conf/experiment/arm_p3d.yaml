@@ -12,3 +12,7 @@ defaults:
 
 env:
   max_steps: 1000       # fast's 300 would end episodes before the arm's 120-second budget
+  # the absolute pitch and height in the pose history, as the shipped policy (docs: networks
+  # and learning); scaled over the arm env's 0.45-1.4 m (env.absolute_height of env=p3d_arm),
+  # so vpp-eval env=arm env.pose_absolute=true gives the network the same numbers
+  pose_absolute: true
