@@ -228,16 +228,25 @@ def test_the_runner_holds_the_clock_and_fruit_metrics_after_the_time_budget():
     from vpp.agents import make_policy
     from vpp.evaluation import run_episodes
 
-    env = vpp.make_arm_env(num_envs=2, arm={"resolution": 0.04, "image": [16, 12], "time_budget": 0.5})
+    env = vpp.make_arm_env(num_envs=2, arm={"resolution": 0.04, "image": [16, 12], "time_budget": 2.0})
     records = run_episodes(env, make_policy("random", env, seed=1), 40, fruits=True)
     clock = records["sim_time"]
     assert clock.shape == records["fruit_roi_percentage"].shape == (2, 40)
     for b in range(2):
-        over = torch.nonzero(clock[b] >= 0.5).reshape(-1)
+        over = torch.nonzero(clock[b] >= 2.0).reshape(-1)
         assert over.numel(), "the budget should run out within 40 random moves"
         first = int(over[0])
         assert (clock[b, first:] == clock[b, first]).all()  # held from the episode's last step
         assert (records["fruit_covered_volume"][b, first:] == records["fruit_covered_volume"][b, first]).all()
+        assert int(records["steps_taken"][b]) == first + 1
+        # nothing was reset at the budget: what the trial found stays found (a reset belief
+        # would drop its cells, as it once did, and hold the fresh belief's zeros)
+        for key in ("occupied_observable", "fruit_false_roi_keys", "fruit_true_roi_keys"):
+            values = records[key][b]
+            assert bool((values[1:] >= values[:-1]).all()), key
+        assert float(records["occupied_observable"][b, first]) > 0
+    # and the trials were never reset: the clocks stand past the budget (a reset restarts them)
+    assert bool((env.base_env.clock >= 2.0).all())
     env.close()
 
 

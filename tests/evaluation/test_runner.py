@@ -1,4 +1,4 @@
-"""run_episodes rolls out in chunks and stops once every episode is done: neither may change a record."""
+"""run_episodes never resets an episode: a done one holds its values, and the loop stops once all are done."""
 
 import torch
 
@@ -10,25 +10,22 @@ TINY = {"world_size": [1.6, 1.6, 1.0], "resolution": 0.04, "num_plants": 2, "min
 TINY["plant_variants"] = 2
 
 
-def _records(chunk: int, steps: int = 9, max_steps: int = 9) -> dict[str, torch.Tensor]:
+def _records(steps: int, max_steps: int | None) -> dict[str, torch.Tensor]:
     env = vpp.make_env(num_envs=2, scene=TINY, max_steps=max_steps, seed=3)
     torch.manual_seed(0)
-    return run_episodes(env, make_policy("random", env, seed=0), steps, chunk=chunk)
+    return run_episodes(env, make_policy("random", env, seed=0), steps)
 
 
-def test_chunked_rollouts_record_exactly_what_one_rollout_records():
-    whole, chunked = _records(chunk=100), _records(chunk=4)
-    assert whole.keys() == chunked.keys()
-    for key in whole:
-        if key != "decision_ms":  # wall-clock time
-            torch.testing.assert_close(whole[key], chunked[key], msg=key)
-
-
-def test_episodes_that_all_end_early_stop_the_rollout_and_hold_their_final_values():
+def test_episodes_that_end_early_hold_their_values_from_the_done_step_and_stop_the_loop():
     # a step cap of 4 truncates every episode at step 4; 12 steps are asked for
-    records = _records(chunk=2, steps=12, max_steps=4)
+    records = _records(steps=12, max_steps=4)
     assert records["roi_observable"].shape == (2, 12)
     assert records["steps_taken"].tolist() == [4, 4]
-    for key in ("roi_observable", "path_length", "pose"):
+    for key in ("roi_observable", "path_length", "pose", "new_free"):
         held = records[key][:, 3:]
         assert torch.equal(held, records[key][:, 3:4].expand_as(held)), key
+    # the four steps played are those of the same episodes run without a cap: no reset came between
+    uncapped = _records(steps=4, max_steps=None)
+    for key in ("roi_observable", "occupied_observable", "pose", "path_length"):
+        torch.testing.assert_close(records[key][:, :4], uncapped[key], msg=key)
+    assert uncapped["steps_taken"].tolist() == [4, 4]  # never done: every step played

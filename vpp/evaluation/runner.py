@@ -54,7 +54,6 @@ def run_episodes(
     progress: bool = False,
     label: str = "episodes",
     fruits: bool = False,
-    chunk: int = 100,
 ) -> dict[str, torch.Tensor]:
     """One episode of ``steps`` steps per environment of ``env`` under ``policy``.
 
@@ -68,89 +67,75 @@ def run_episodes(
     Returns ``(episodes, steps)`` tensors: each coverage key, ``new_free``, ``collision``,
     ``path_length`` (cumulative metres), ``decision_ms`` (per env, per step), and
     ``pose`` ``(episodes, steps, 6)``, and ``steps_taken`` ``(episodes,)``: the steps each
-    episode played until it was done (all of them for one that never was). A terminated
-    episode keeps its final values.
+    episode played until it was done (all of them for one that never was).
 
-    The episodes are rolled out ``chunk`` steps at a time, and stop once every one of them
-    is done: the arm env's time budget ends its trials hundreds of steps before a step cap
-    set for the slowest policy, and a done episode would still be stepped (IK, rendering).
-    The records are then padded to ``steps`` with each episode's final values.
+    An episode is never reset: from the step it is done (terminated, or truncated by the
+    arm's time budget) its records hold that step's values. The loop is TorchRL's
+    ``policy``, ``env.step``, ``env.step_mdp``, as ``env.rollout`` runs it, but without
+    the reset ``rollout`` gives a done episode when the others play on (which made the
+    fruit metrics of a trial that reached its budget those of a fresh belief). It stops
+    once every episode is done: the arm's trials end hundreds of steps before a step cap set
+    for the slowest policy. Only the recorded keys are kept per step, not the observations.
     """
     timed = _Timed(policy)
     bar = tqdm(total=steps, desc=f"{label} ({env.batch_size[0]} side by side)", unit="step", disable=not progress)
-
     fruit_steps: list[list[dict[str, float]]] = []
     base: ViewPlanningEnv = getattr(env, "base_env", env)
-
-    def record_fruits() -> None:
-        # The belief's ROI cells, false ones too (found_cells lists only true ones): one
-        # comparison of the ROI bytes per env, about 5 ms at the arm's 8 M cells.
-        fruit_steps.append([env_fruit_metrics(base, b) for b in range(base.batch_size[0])])
-
-    def advance(_env, td: TensorDictBase) -> None:  # TorchRL calls it after every step but the last
-        bar.update(1)
-        bar.set_postfix(roi_cov=f"{float(td['next'][KEYS.roi_coverage].mean()):.2f}")
-        if fruits:
-            record_fruits()
-
-    parts = []
+    kept_keys = [(KEYS.coverage, key) for key in COVERAGE_KEYS]
+    kept_keys += [KEYS.new_free, KEYS.collision, KEYS.pose, "done", KEYS.sim_time]
+    records = []
     try:
         with torch.no_grad():
-            resume_from = env.reset()
-            while (done_steps := sum(part.shape[1] for part in parts)) < steps:
-                part = env.rollout(
-                    min(chunk, steps - done_steps),
-                    policy=timed,
-                    callback=advance,
-                    tensordict=resume_from,
-                    break_when_any_done=False,
-                    auto_reset=False,
-                )
-                parts.append(part)
-                bar.update(1)
+            td = env.reset()
+            start_pose = td[KEYS.pose].cpu()
+            done = torch.zeros(env.batch_size[0], dtype=torch.bool)
+            for _ in range(steps):
+                td.update(timed(td))
+                td = env.step(td)
+                nxt = td["next"]
+                records.append(nxt.select(*kept_keys, strict=False).clone().cpu())
                 if fruits:
-                    record_fruits()  # the state after the chunk's last step (no callback there)
-                if bool(part["next", "done"][:, -1].all()):
+                    # the belief's ROI cells, false ones too (found_cells lists only true ones):
+                    # one comparison of the ROI bytes per env, about 5 ms at the arm's 8 M cells
+                    fruit_steps.append([env_fruit_metrics(base, b) for b in range(base.batch_size[0])])
+                bar.update(1)
+                bar.set_postfix(roi_cov=f"{float(nxt[KEYS.coverage, KEYS.roi].mean()):.2f}")
+                done |= nxt["done"].reshape(-1).cpu()
+                if bool(done.all()):
                     break
-                resume_from = env.step_mdp(part[:, -1])  # what rollout itself steps on with
+                td = env.step_mdp(td)
     finally:
         bar.close()
-    td = torch.cat(parts, dim=1)
-    if td.shape[1] < steps:  # every episode ended early: hold their final values
-        td = torch.cat([td, td[:, -1:].expand(td.shape[0], steps - td.shape[1]).clone()], dim=1)
-        fruit_steps += fruit_steps[-1:] * (steps - len(fruit_steps))
-        timed.seconds += [timed.seconds[-1]] * (steps - len(timed.seconds))
-    nxt = td["next"]
-    out = {key: nxt[KEYS.coverage, key].squeeze(-1).cpu() for key in COVERAGE_KEYS}
+    played = len(records)
+    records += records[-1:] * (steps - played)  # every episode ended early: held below
+    fruit_steps += fruit_steps[-1:] * (steps - len(fruit_steps))
+    timed.seconds += timed.seconds[-1:] * (steps - len(timed.seconds))
+    nxt = torch.stack(records, dim=1)
+    out = {key: nxt[KEYS.coverage, key].squeeze(-1) for key in COVERAGE_KEYS}
     for key in (KEYS.new_free, KEYS.collision):
-        out[key] = nxt[key].squeeze(-1).cpu()
-    pose = nxt[KEYS.pose].cpu()
-    start = td[KEYS.pose][:, :1].cpu()
-    moves = torch.cat((start, pose), dim=1)[:, :, :3].diff(dim=1).norm(dim=-1)
-    out["path_length"] = moves.cumsum(dim=1)
-    per_step = torch.tensor(timed.seconds, dtype=torch.float64) * 1e3 / env.batch_size[0]
-    out["decision_ms"] = per_step[: pose.shape[1]].expand(pose.shape[0], -1).clone()
+        out[key] = nxt[key].squeeze(-1)
+    pose = nxt[KEYS.pose]
     out["pose"] = pose
     if KEYS.sim_time in nxt.keys():  # noqa: SIM118 (a TensorDict has no `in`)
-        out[KEYS.sim_time] = nxt[KEYS.sim_time].squeeze(-1).cpu().double()
+        out[KEYS.sim_time] = nxt[KEYS.sim_time].squeeze(-1).double()
     if fruit_steps:
         for key in FRUIT_KEYS:
             metric = key.removeprefix("fruit_")
             values = [[metrics[metric] for metrics in step] for step in fruit_steps]  # (steps, envs)
-            out[key] = torch.tensor(values, dtype=torch.float64).T[:, : pose.shape[1]]
-    # After a termination the env is done; hold the last values (no auto-reset here).
-    done = nxt["done"].squeeze(-1).cpu()
-    ended = (torch.cumsum(done.long(), dim=1) - done.long()) > 0
-    for key in COVERAGE_KEYS:
-        out[key] = torch.where(ended, out[key].cummax(dim=1).values, out[key])
-    # The clock and the fruit metrics hold their values from the episode's last step (the
-    # arm env's time budget ends an episode while the others play on).
-    last = torch.where(done.any(dim=1), done.long().argmax(dim=1), done.shape[1] - 1)
-    for key in _ARM_KEYS:
-        if key in out:
-            held = out[key].gather(1, last[:, None]).expand_as(out[key])
-            out[key] = torch.where(ended, held, out[key])
-    out["steps_taken"] = last + 1  # (episodes,): the steps each episode played until done
+            out[key] = torch.tensor(values, dtype=torch.float64).T
+    # From its done step on, an episode holds that step's values (a done env is stepped on
+    # until every episode is done, and its camera moves on).
+    finished = nxt["done"].squeeze(-1)
+    last = torch.where(finished.any(dim=1), finished.long().argmax(dim=1), finished.shape[1] - 1)
+    after = torch.arange(steps)[None, :] > last[:, None]
+    for key, values in out.items():
+        held = values.gather(1, last.view(-1, *[1] * (values.dim() - 1)).expand(-1, 1, *values.shape[2:]))
+        out[key] = torch.where(after.view(*after.shape, *[1] * (values.dim() - 2)), held, values)
+    moves = torch.cat((start_pose[:, None], out["pose"]), dim=1)[:, :, :3].diff(dim=1).norm(dim=-1)
+    out["path_length"] = moves.cumsum(dim=1)
+    per_step = torch.tensor(timed.seconds, dtype=torch.float64) * 1e3 / env.batch_size[0]
+    out["decision_ms"] = per_step[:steps].expand(pose.shape[0], -1).clone()
+    out["steps_taken"] = last + 1
     return out
 
 
