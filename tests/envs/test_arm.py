@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 import vpp
@@ -275,4 +276,17 @@ def test_the_exact_action_mask_predicts_each_refusal():
         refused += not allowed
     assert refused > 0  # the walk met refusals, so the check above bit
     assert td["action_mask"][0, 8:].all()  # yaw turns stay reachable here
+    env.close()
+
+
+def test_a_pose_from_which_the_arm_executes_nothing_allows_every_action():
+    # a mask must allow something (TorchRL's masked sampling draws from it): here every
+    # candidate lies far beyond the arm's reach, so each is refused, masked or not
+    env = ArmEnv(num_envs=1, config=ArmConfig(resolution=0.04, image=(16, 12), action_mask=True))
+    env.reset()
+    env.pose[0, :3] = env.shoulder + torch.tensor([1.5, 0.0, 0.0], dtype=env.pose.dtype)
+    assert env.executable_actions().all()
+    for action in (0, 8):  # a move and a turn
+        td = TensorDict({"action": torch.tensor([action])}, batch_size=[1])
+        assert bool(env.step(td)["next", "collision"])
     env.close()

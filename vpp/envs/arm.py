@@ -327,6 +327,11 @@ class ArmEnv(ViewPlanningEnvBase):
         Each candidate goes through :meth:`ArmSim.check_move` (inverse kinematics, contact
         at the end and on the joint path) from the arm's current joints: one solve per
         action. A turn the pitch clamp cancels is ``False``.
+
+        A pose from which the arm executes nothing (its IK is local: every move and turn
+        refused) allows every action instead, each of which the arm then refuses: a mask
+        must allow something (TorchRL's masked sampling draws from it), and the trial is
+        stuck there as it would be unmasked.
         """
         B, A = self.batch_size[0], len(self.actions)
         every = torch.arange(A)
@@ -335,6 +340,7 @@ class ArmEnv(ViewPlanningEnvBase):
             candidate = self.actions.apply(self.pose[b].expand(A, 6), every)
             changes = (candidate != self.pose[b]).any(-1)
             out[b] = torch.tensor([bool(changes[a]) and not sim.check_move(candidate[a].numpy()) for a in range(A)])
+        out[~out.any(-1)] = True
         return out
 
     def move_allowed(self, position: torch.Tensor, env_index: torch.Tensor | None = None) -> torch.Tensor:
