@@ -339,7 +339,7 @@ def _distinct_learned(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
     shared = Counter(label for _, s in runs for label in s["policies"] if _policy_name(label) == "learned")
     out = []
     for run_dir, summary in runs:
-        frames = (summary["meta"].get("checkpoint") or {}).get("frames")
+        frames = _checkpoint_frames(summary)
         renamed = {
             label: f"{label}, {int(frames):,} frames"
             for label in summary["policies"]
@@ -351,6 +351,21 @@ def _distinct_learned(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
             summary = {**summary, "meta": meta, "policies": policies}
         out.append((run_dir, summary))
     return out
+
+
+def _checkpoint_frames(summary: dict) -> int | None:
+    """The frames of the checkpoint a run's learned rows came from: as ``vpp-eval``
+    recorded them, or read from the checkpoint its command names (an older run)."""
+    recorded = summary["meta"].get("checkpoint")
+    if recorded is not None:
+        return recorded.get("frames")
+    source = _checkpoint_of(summary["meta"].get("command", ""))
+    path = Path(source) if source else None
+    if path is None or not (path if path.is_absolute() else ROOT / path).is_file():
+        return None
+    from vpp.pretrained import training_facts  # loads torch: only for an older run
+
+    return training_facts(path if path.is_absolute() else ROOT / path).get("frames")
 
 
 def _policy_name(label: str) -> str:
