@@ -339,12 +339,9 @@ def _distinct_learned(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
     shared = Counter(label for _, s in runs for label in s["policies"] if _policy_name(label) == "learned")
     out = []
     for run_dir, summary in runs:
-        frames = _checkpoint_frames(summary)
-        renamed = {
-            label: f"{label}, {int(frames):,} frames"
-            for label in summary["policies"]
-            if frames and shared[label] > 1 and _policy_name(label) == "learned"
-        }
+        relabel = [label for label in summary["policies"] if shared[label] > 1 and _policy_name(label) == "learned"]
+        frames = (_checkpoint_facts(summary) or {}).get("frames") if relabel else None
+        renamed = {label: f"{label}, {int(frames):,} frames" for label in relabel if frames}
         if renamed:
             policies = {renamed.get(label, label): row for label, row in summary["policies"].items()}
             meta = {**summary["meta"], "original_labels": {new: old for old, new in renamed.items()}}
@@ -353,19 +350,21 @@ def _distinct_learned(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
     return out
 
 
-def _checkpoint_frames(summary: dict) -> int | None:
-    """The frames of the checkpoint a run's learned rows came from: as ``vpp-eval``
-    recorded them, or read from the checkpoint its command names (an older run)."""
-    recorded = summary["meta"].get("checkpoint")
-    if recorded is not None:
-        return recorded.get("frames")
+def _checkpoint_facts(summary: dict) -> dict | None:
+    """What training made the checkpoint a run's learned rows came from: as ``vpp-eval``
+    recorded it (``meta.checkpoint``), or read from the checkpoint its command names (an
+    older run); None where the command names none."""
+    facts = summary["meta"].get("checkpoint")
+    if facts is not None:
+        return facts
     source = _checkpoint_of(summary["meta"].get("command", ""))
-    path = Path(source) if source else None
-    if path is None or not (path if path.is_absolute() else ROOT / path).is_file():
+    if source is None:
         return None
     from vpp.pretrained import training_facts  # loads torch: only for an older run
 
-    return training_facts(path if path.is_absolute() else ROOT / path).get("frames")
+    path = Path(source)
+    facts = training_facts(source if source == "pretrained" or path.is_absolute() else ROOT / path)
+    return {**facts, "source": source}
 
 
 def _policy_name(label: str) -> str:
@@ -411,17 +410,9 @@ def _learned_from(summary: dict, run_dir: Path) -> str | None:
     """
     if not any(_policy_name(label) == "learned" for label in summary["policies"]):
         return None
-    meta = summary["meta"]
-    facts = meta.get("checkpoint")
+    facts = _checkpoint_facts(summary)
     if facts is None:
-        source = _checkpoint_of(meta.get("command", ""))
-        if source is None:
-            raise ValueError(f"results page: {run_dir} has learned rows but names no checkpoint they came from")
-        from vpp.pretrained import training_facts  # loads torch: only for an older run
-
-        path = Path(source)
-        facts = training_facts(source if source == "pretrained" or path.is_absolute() else ROOT / path)
-        facts["source"] = source
+        raise ValueError(f"results page: {run_dir} has learned rows but names no checkpoint they came from")
     source = str(facts["source"])
     if Path(source).is_absolute() and Path(source).is_relative_to(ROOT):
         source = str(Path(source).relative_to(ROOT))
