@@ -47,6 +47,19 @@ class _Timed:
         return out
 
 
+def _hold_from(values: torch.Tensor, last: torch.Tensor) -> torch.Tensor:
+    """``values`` ``(episodes, steps, ...)`` with each episode's steps after ``last`` (its
+    done step) holding that step's value.
+
+    >>> _hold_from(torch.tensor([[1, 2, 3], [4, 5, 6]]), torch.tensor([0, 2])).tolist()
+    [[1, 1, 1], [4, 5, 6]]
+    """
+    trailing = [1] * (values.dim() - 2)  # the per-step shape (a pose's 6, or none)
+    at_last = last.view(-1, 1, *trailing).expand(-1, 1, *values.shape[2:])
+    after = torch.arange(values.shape[1])[None, :] > last[:, None]
+    return torch.where(after.view(*after.shape, *trailing), values.gather(1, at_last), values)
+
+
 def run_episodes(
     env: EnvBase,
     policy: Callable,
@@ -127,10 +140,7 @@ def run_episodes(
     # until every episode is done, and its camera moves on).
     finished = nxt["done"].squeeze(-1)
     last = torch.where(finished.any(dim=1), finished.long().argmax(dim=1), finished.shape[1] - 1)
-    after = torch.arange(steps)[None, :] > last[:, None]
-    for key, values in out.items():
-        held = values.gather(1, last.view(-1, *[1] * (values.dim() - 1)).expand(-1, 1, *values.shape[2:]))
-        out[key] = torch.where(after.view(*after.shape, *[1] * (values.dim() - 2)), held, values)
+    out = {key: _hold_from(values, last) for key, values in out.items()}
     moves = torch.cat((start_pose[:, None], out["pose"]), dim=1)[:, :, :3].diff(dim=1).norm(dim=-1)
     out["path_length"] = moves.cumsum(dim=1)
     per_step = torch.tensor(timed.seconds, dtype=torch.float64) * 1e3 / env.batch_size[0]
