@@ -109,12 +109,18 @@ PAPER_PLANTS = ("VG07_6", "VG07_6_more_occ", "VG07_6_no_fruits", "VG07_6_one_fru
 DEFAULT_WORLD = ([4.0, 4.0, 1.5], 0.01)
 PAPER_TASK = "the paper's task"
 DEFAULT_TASK = "the default task"
+ARM_P3D_TASK = "the arm's setting in the P3D env"
 #: What each named task is, printed under its heading.
 TASK_NOTES = {
     PAPER_TASK: (
         "The reference implementation's task (`scene=paper_task sensor=paper_task`): VG07_6 and three variants "
         "of it placed by its rule, rays ending on the plane of the corner rays (1.99 m ahead); see "
         "[the preset](paper.md#the-papers-task-preset)."
+    ),
+    ARM_P3D_TASK: (
+        "`experiment=arm_p3d` (`env=p3d_arm scene=arm sensor=arm`): the P3D env with the arm's 2.4 m world, "
+        "its four plants around its pole, its camera, its 0.1 m steps, an envelope of the poses it reaches and "
+        "its 120-second clock; see [training in the arm's setting](concepts/arm.md#training-in-the-arms-setting)."
     ),
     DEFAULT_TASK: (
         "vpp's default task (`scene=default sensor=default`): four procedural plants with 0.5 m between their "
@@ -143,6 +149,8 @@ def _task(run_dir: Path) -> str:
         raise ValueError(f"results page: {config} is not a mapping of config groups")
     if (saved.get("env") or {}).get("type") == "arm":
         return "the arm env"
+    if (saved.get("env") or {}).get("reach"):  # the P3D env held to the arm's envelope (env=p3d_arm)
+        return ARM_P3D_TASK
     scene, camera = saved.get("scene") or {}, (saved.get("sensor") or {}).get("camera") or {}
     # absent keys are the dataclasses' defaults (SceneConfig, PinholeCamera)
     plants = [str(p) for p in scene.get("plants", ["default"])]
@@ -311,7 +319,31 @@ def _training(run_dir: Path) -> list[str]:
         "frames per second (collection and learning)": round(facts["fps"], 1) if facts.get("fps") else None,
         "machine": facts.get("machine") or None,
     }
-    return [f"`{_command(run_dir, 'vpp-train')}`", "", *[f"- {k}: {v}" for k, v in rows.items() if v is not None]]
+    lines = [f"`{_command(run_dir, 'vpp-train')}`", "", *[f"- {k}: {v}" for k, v in rows.items() if v is not None]]
+    return lines + _best(run_dir, facts)
+
+
+def _best(run_dir: Path, facts: dict) -> list[str]:
+    """The line on a validated run's best checkpoint (``train.validate_every``): its frames
+    and score, from the run's summary or, for a stopped run, ``checkpoints/best.json``;
+    none for a run that did not validate."""
+    best = facts.get("best")
+    record = run_dir / "checkpoints" / "best.json"
+    if best is None and record.is_file():
+        best = _read(record)
+    if not best:
+        return []
+    saved = _yaml(run_dir / ".hydra" / "config.yaml")
+    validation = (saved.get("validation") if isinstance(saved, dict) else None) or {}
+    episodes = ", ".join(
+        f"{validation[key]} {name}" for key, name in (("episodes", "episodes"), ("steps", "steps")) if key in validation
+    )
+    if "seed" in validation:
+        episodes += f", seed {validation['seed']}"
+    return [
+        f"- kept as `checkpoints/best.pt`: the {best['frames']:,}-frame checkpoint, its greedy policy's ROI coverage "
+        f"{best['score']:.3f} of observable cells on its validation episodes ({episodes or 'validation'})"
+    ]
 
 
 def _spec(entry: str | Path) -> tuple[Path, list[str] | None]:

@@ -187,6 +187,31 @@ def test_a_finished_training_run_does_not_need_its_budget(tmp_path):
     assert "- machine: x86_64, 2 CPUs" in text
 
 
+def test_a_validated_training_run_names_its_best_checkpoint_and_the_arms_p3d_setting(tmp_path):
+    config = (
+        "env:\n  reach:\n    pole: [1.2, 1.2]\ntrain:\n  total_frames: 450000\n"
+        "validation:\n  episodes: 8\n  steps: 300\n  seed: 2000\n"
+    )
+    train = _stopped_training_run(tmp_path / "train", config)
+    (train / "checkpoints" / "best.json").write_text(json.dumps({"frames": 20000, "score": 0.2813}))
+    text = results_page(_comparison(tmp_path / "eval"), training=train, out=tmp_path / "r.md").read_text()
+    assert "### On the arm's setting in the P3D env\n" in text
+    assert (
+        "- kept as `checkpoints/best.pt`: the 20,000-frame checkpoint, its greedy policy's ROI coverage 0.281 of "
+        "observable cells on its validation episodes (8 episodes, 300 steps, seed 2000)"
+    ) in text
+    summary = {"frames": 40000, "episodes": 66, "wall_s": 1125.0, "best": {"frames": 10000, "score": 0.25}}
+    (train / "summary.json").write_text(json.dumps(summary))  # a finished run: its summary's record
+    text = results_page(_comparison(tmp_path / "eval2"), training=train, out=tmp_path / "r.md").read_text()
+    assert "the 10,000-frame checkpoint, its greedy policy's ROI coverage 0.250" in text
+
+
+def test_a_training_run_that_did_not_validate_names_no_best_checkpoint(tmp_path):
+    train = _stopped_training_run(tmp_path / "train", "seed: 0\ntrain:\n  total_frames: 450000\n")
+    text = results_page(_comparison(tmp_path / "eval"), training=train, out=tmp_path / "r.md").read_text()
+    assert "best.pt" not in text
+
+
 def _arm_run(run: Path, labels: list[str], seed: int = 0, covered: float = 0.1) -> Path:
     from vpp.evaluation.fruits import FRUIT_KEYS
 
