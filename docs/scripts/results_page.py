@@ -147,9 +147,10 @@ def _task(run_dir: Path) -> str:
     saved = _yaml(config)
     if not isinstance(saved, dict):
         raise ValueError(f"results page: {config} is not a mapping of config groups")
-    if (saved.get("env") or {}).get("type") == "arm":
+    env = saved.get("env") or {}
+    if env.get("type") == "arm":
         return "the arm env"
-    if (saved.get("env") or {}).get("reach"):  # the P3D env held to the arm's envelope (env=p3d_arm)
+    if env.get("reach"):  # the P3D env held to the arm's envelope (env=p3d_arm)
         return ARM_P3D_TASK
     scene, camera = saved.get("scene") or {}, (saved.get("sensor") or {}).get("camera") or {}
     # absent keys are the dataclasses' defaults (SceneConfig, PinholeCamera)
@@ -335,11 +336,9 @@ def _best(run_dir: Path, facts: dict) -> list[str]:
         return []
     saved = _yaml(run_dir / ".hydra" / "config.yaml")
     validation = (saved.get("validation") if isinstance(saved, dict) else None) or {}
-    episodes = ", ".join(
-        f"{validation[key]} {name}" for key, name in (("episodes", "episodes"), ("steps", "steps")) if key in validation
-    )
-    if "seed" in validation:
-        episodes += f", seed {validation['seed']}"
+    parts = [f"{validation[key]} {key}" for key in ("episodes", "steps") if key in validation]
+    parts += [f"seed {validation['seed']}"] if "seed" in validation else []
+    episodes = ", ".join(parts)
     return [
         f"- kept as `checkpoints/best.pt`: the {best['frames']:,}-frame checkpoint, its greedy policy's ROI coverage "
         f"{best['score']:.3f} of observable cells on its validation episodes ({episodes or 'validation'})"
