@@ -46,6 +46,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import shlex
 import shutil
 from collections import Counter
@@ -93,7 +94,9 @@ def _read(path: Path) -> dict:
 
 
 def _paper(label: str) -> str:
-    # the paper evaluated its learned policy with epsilon 0.15: only that row compares
+    # the paper evaluated its learned policy with epsilon 0.15, unmasked: only that row
+    # compares, whichever checkpoint it is of (``..., 450,000 frames``, _distinct_learned)
+    label = re.sub(r", [\d,]+ frames(, run .*)?$", "", label)
     if label.startswith("learned") and label != "learned (eps 0.15)":
         return "-"
     key = "learned" if label.startswith("learned") else label
@@ -365,20 +368,45 @@ def _spec(entry: str | Path) -> tuple[Path, list[str] | None]:
 
 def _distinct_learned(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
     """``runs`` with a learned row label that several runs share (two checkpoints on the
-    same episodes) suffixed with its checkpoint's frames: ``learned, masked, 60,000 frames``.
-    The row's label in its ``steps.csv`` is kept in ``meta.original_labels``."""
+    same episodes) suffixed with its checkpoint's frames: ``learned, masked, 60,000 frames``;
+    where two checkpoints have the same frames too (two runs trained to one budget), also
+    with its run's name: ``learned, 450,000 frames, run ref450k``. One checkpoint evaluated
+    twice keeps one label (and the merge refuses it). The row's label in its ``steps.csv``
+    is kept in ``meta.original_labels``."""
     shared = Counter(label for _, s in runs for label in s["policies"] if _policy_name(label) == "learned")
+    suffixes = []  # per run: the suffix of its shared learned labels
+    sources = []  # per run: the checkpoint of its shared learned labels (read only for those)
+    for _, summary in runs:
+        relabel = any(shared[label] > 1 and _policy_name(label) == "learned" for label in summary["policies"])
+        sources.append((_checkpoint_facts(summary) or {}) if relabel else {})
+        suffixes.append(f", {int(sources[-1]['frames']):,} frames" if sources[-1].get("frames") else "")
+    standing_for = {}  # a frames suffix -> the checkpoints it stands for
+    for facts, suffix in zip(sources, suffixes, strict=True):
+        if suffix:
+            standing_for.setdefault(suffix, set()).add(str(facts.get("source")))
     out = []
-    for run_dir, summary in runs:
+    for (run_dir, summary), facts, suffix in zip(runs, sources, suffixes, strict=True):
+        if suffix and len(standing_for[suffix]) > 1:
+            suffix += f", run {_run_name(str(facts['source']))}"
         relabel = [label for label in summary["policies"] if shared[label] > 1 and _policy_name(label) == "learned"]
-        frames = (_checkpoint_facts(summary) or {}).get("frames") if relabel else None
-        renamed = {label: f"{label}, {int(frames):,} frames" for label in relabel if frames}
+        renamed = {label: label + suffix for label in relabel} if suffix else {}
         if renamed:
             policies = {renamed.get(label, label): row for label, row in summary["policies"].items()}
             meta = {**summary["meta"], "original_labels": {new: old for old, new in renamed.items()}}
             summary = {**summary, "meta": meta, "policies": policies}
         out.append((run_dir, summary))
     return out
+
+
+def _run_name(source: str) -> str:
+    """A checkpoint's short name: its training run's directory where it lies in one, else
+    the source as given.
+
+    >>> _run_name("outputs/runs/ref450k/checkpoints/last.pt"), _run_name("pretrained")
+    ('ref450k', 'pretrained')
+    """
+    path = Path(source)
+    return path.parent.parent.name if path.parent.name == "checkpoints" else source
 
 
 def _checkpoint_facts(summary: dict) -> dict | None:

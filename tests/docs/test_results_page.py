@@ -348,6 +348,21 @@ def test_two_checkpoints_on_the_same_episodes_get_rows_named_by_their_frames(tmp
         results_page([second, again], out=tmp_path / "again.md")
 
 
+def test_two_runs_trained_to_the_same_budget_get_rows_named_by_their_runs_and_keep_the_papers_figure(tmp_path):
+    # the reference's unmasked agent and the masked one, both at 450,000 frames, on the paper's task
+    runs = generator.ROOT / "outputs" / "runs"
+    masked = {"source": f"{runs}/abs450k/checkpoints/last.pt", "frames": 450000, "wall_s": 9000.0}
+    reference = {"source": f"{runs}/ref450k/checkpoints/last.pt", "frames": 450000, "wall_s": 9500.0}
+    labels = ["learned (eps 0.15)"]
+    first = _with_rows(_comparison(tmp_path / "a", PAPER_CONFIG, "vpp-eval policy=learned"), labels, 0.6, masked)
+    second = _with_rows(_comparison(tmp_path / "b", PAPER_CONFIG, "vpp-eval policy=learned"), labels, 0.7, reference)
+    text = results_page([first, second], out=tmp_path / "site" / "results.md").read_text()
+    assert "| learned (eps 0.15), 450,000 frames, run abs450k | 0.600" in text
+    # the paper's agent was evaluated this way (epsilon 0.15, unmasked): its figures stay beside the row
+    row = next(line for line in text.splitlines() if "run ref450k | 0.700" in line)
+    assert row.rstrip().endswith("| 0.73 / 0.85 |")
+
+
 def test_runs_of_one_task_make_one_table_of_the_picked_rows_and_its_plot_shows_exactly_them(tmp_path, monkeypatch):
     # the baselines of an earlier run beside a new checkpoint's learned rows
     old = _with_rows(_comparison(tmp_path / "old"), ["learned (eps 0.15)", "random", "rvp"], roi=0.4)
