@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+import matplotlib
 import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -38,27 +39,42 @@ def plot_coverage_curves(
         path: write a PNG there.
         title: the figure's title.
     """
-    legend_rows = (len(curves) + 3) // 4  # four policies per legend row
-    fig = Figure(figsize=(10, 4.6 + 0.25 * legend_rows))
+    names = list(curves)
+    # four policies per legend row, two where the labels are long (a checkpoint's frames and run)
+    columns = 4 if max(map(len, names), default=0) <= 30 else 2
+    legend_rows = -(-len(names) // columns)
+    height = 4.6 + 0.25 * legend_rows
+    fig = Figure(figsize=(10, height))
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(_PANELS))
-    finals: dict[str, list[str]] = {name: [] for name in curves}
+    colors = _colors(len(names))
+    finals: dict[str, list[str]] = {name: [] for name in names}
     for ax, (key, label) in zip(axes, _PANELS, strict=True):
-        for name, by_key in curves.items():
-            values = by_key[key].to(torch.float64)
-            final = _mean_band(ax, torch.arange(1, values.shape[1] + 1), values, name, clamp=(0.0, 1.0))
+        for name, color in zip(names, colors, strict=True):
+            values = curves[name][key].to(torch.float64)
+            x = torch.arange(1, values.shape[1] + 1)
+            final = _mean_band(ax, x, values, name, clamp=(0.0, 1.0), color=color)
             finals[name].append(f"{final:.2f}")
         ax.set_ylim(0, 1)
         _label(ax, "step", label, legend=False)
     # One legend under both panels (inside, the rising curves of many policies hide it):
     # each policy with its final ROI / occupied coverage.
     handles = axes[0].get_lines()
-    names = [f"{name} ({' / '.join(values)})" for name, values in finals.items()]
-    fig.legend(handles, names, loc="lower center", ncol=min(4, len(names)), fontsize="small", frameon=False)
-    return _finish(fig, title, path, bottom=0.07 * legend_rows)
+    labels = [f"{name} ({' / '.join(values)})" for name, values in finals.items()]
+    fig.legend(handles, labels, loc="lower center", ncol=min(columns, len(labels)), fontsize="small", frameon=False)
+    return _finish(fig, title, path, bottom=(0.25 + 0.19 * legend_rows) / height)
 
 
-def _mean_band(ax, x: torch.Tensor, values: torch.Tensor, name: str, clamp: tuple[float, float] | None = None) -> float:
+def _colors(count: int) -> list:
+    """``count`` distinguishable line colours: matplotlib's ten, or its twenty where more
+    curves share a panel (the ten would repeat)."""
+    cmap = matplotlib.colormaps["tab10" if count <= 10 else "tab20"]
+    return [cmap(i % cmap.N) for i in range(count)]
+
+
+def _mean_band(
+    ax, x: torch.Tensor, values: torch.Tensor, name: str, clamp: tuple[float, float] | None = None, color=None
+) -> float:
     """The mean over episodes ``(episodes, len(x))`` and its 95 % band (clipped to
     ``clamp``); returns the last mean."""
     mean = values.mean(0)
@@ -66,8 +82,8 @@ def _mean_band(ax, x: torch.Tensor, values: torch.Tensor, name: str, clamp: tupl
     low, high = mean - half, mean + half
     if clamp is not None:
         low, high = low.clamp(*clamp), high.clamp(*clamp)
-    ax.plot(x, mean, label=f"{name} ({float(mean[-1]):.2f})")
-    ax.fill_between(x, low, high, alpha=0.2)
+    (line,) = ax.plot(x, mean, label=f"{name} ({float(mean[-1]):.2f})", color=color)
+    ax.fill_between(x, low, high, alpha=0.2, color=line.get_color())
     return float(mean[-1])
 
 
