@@ -317,6 +317,7 @@ def _training(run_dir: Path) -> list[str]:
     if budget:
         frames = f"{frames} (stopped there: the run's budget was {budget}; evaluated from its last checkpoint)"
     rows = {
+        "run directory": f"`{_project_relative(run_dir)}`",
         "frames (environment steps)": frames,
         "episodes": facts.get("episodes"),
         "wall time (h)": round(facts["wall_s"] / 3600, 2) if facts.get("wall_s") else None,
@@ -325,6 +326,13 @@ def _training(run_dir: Path) -> list[str]:
     }
     lines = [f"`{_command(run_dir, 'vpp-train')}`", "", *[f"- {k}: {v}" for k, v in rows.items() if v is not None]]
     return lines + _best(run_dir, facts)
+
+
+def _project_relative(run_dir: Path) -> str:
+    """A run directory as the page shows it: relative to the project where it lies in it,
+    else by its name only (no machine's absolute path on the page)."""
+    path = Path(run_dir).resolve()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else path.name
 
 
 def _best(run_dir: Path, facts: dict) -> list[str]:
@@ -373,23 +381,25 @@ def _distinct_learned(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
     with its run's name: ``learned, 450,000 frames, run ref450k``. One checkpoint evaluated
     twice keeps one label (and the merge refuses it). The row's label in its ``steps.csv``
     is kept in ``meta.original_labels``."""
-    shared = Counter(label for _, s in runs for label in s["policies"] if _policy_name(label) == "learned")
-    suffixes = []  # per run: the suffix of its shared learned labels
-    sources = []  # per run: the checkpoint of its shared learned labels (read only for those)
-    for _, summary in runs:
-        relabel = any(shared[label] > 1 and _policy_name(label) == "learned" for label in summary["policies"])
-        sources.append((_checkpoint_facts(summary) or {}) if relabel else {})
-        suffixes.append(f", {int(sources[-1]['frames']):,} frames" if sources[-1].get("frames") else "")
-    standing_for = {}  # a frames suffix -> the checkpoints it stands for
-    for facts, suffix in zip(sources, suffixes, strict=True):
-        if suffix:
-            standing_for.setdefault(suffix, set()).add(str(facts.get("source")))
+    learned = Counter(label for _, s in runs for label in s["policies"] if _policy_name(label) == "learned")
+    shared = {label for label, count in learned.items() if count > 1}
+    # the checkpoint behind each run's rows, read only for runs with a shared label
+    facts = [(_checkpoint_facts(s) or {}) if shared & s["policies"].keys() else {} for _, s in runs]
+
+    def framed(label: str, checkpoint: dict) -> str:
+        return f"{label}, {int(checkpoint['frames']):,} frames"
+
+    sources = {}  # a label with its frames -> the checkpoints it stands for
+    for (_, summary), checkpoint in zip(runs, facts, strict=True):
+        for label in shared & summary["policies"].keys() if checkpoint.get("frames") else ():
+            sources.setdefault(framed(label, checkpoint), set()).add(str(checkpoint.get("source")))
     out = []
-    for (run_dir, summary), facts, suffix in zip(runs, sources, suffixes, strict=True):
-        if suffix and len(standing_for[suffix]) > 1:
-            suffix += f", run {_run_name(str(facts['source']))}"
-        relabel = [label for label in summary["policies"] if shared[label] > 1 and _policy_name(label) == "learned"]
-        renamed = {label: label + suffix for label in relabel} if suffix else {}
+    for (run_dir, summary), checkpoint in zip(runs, facts, strict=True):
+        renamed = {}
+        for label in shared & summary["policies"].keys() if checkpoint.get("frames") else ():
+            renamed[label] = framed(label, checkpoint)
+            if len(sources[renamed[label]]) > 1:
+                renamed[label] += f", run {_run_name(str(checkpoint['source']))}"
         if renamed:
             policies = {renamed.get(label, label): row for label, row in summary["policies"].items()}
             meta = {**summary["meta"], "original_labels": {new: old for old, new in renamed.items()}}

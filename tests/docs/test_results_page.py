@@ -185,6 +185,8 @@ def test_a_finished_training_run_does_not_need_its_budget(tmp_path):
     text = results_page(_comparison(tmp_path / "eval"), training=train, out=tmp_path / "r.md").read_text()
     assert "- frames (environment steps): 40\n" in text and "- wall time (h): 1.0" in text
     assert "- machine: x86_64, 2 CPUs" in text
+    # the run is named so that its rows (``..., run train``) can be found; outside the project by name only
+    assert "- run directory: `train`\n" in text and str(tmp_path) not in text
 
 
 def test_a_validated_training_run_names_its_best_checkpoint_and_the_arms_p3d_setting(tmp_path):
