@@ -136,6 +136,12 @@ def test_the_ray_collector_runs_two_local_workers(tmp_path):
         ray.shutdown()
     assert summary["frames"] == 40
     assert agent.updates == 40 - 6 and len(agent.buffer) == 40
+    # the learner waited long enough for slow actors to join the weight sync (a loaded CI machine)
+    from torchrl.weight_update import _ray
+
+    from vpp.agents.ray_collector import WORKERS_JOIN_S
+
+    assert _ray._DIST_TIMEOUT.total_seconds() >= WORKERS_JOIN_S
 
 
 def test_an_async_worker_acts_with_the_learners_current_epsilon_and_weights():

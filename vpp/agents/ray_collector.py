@@ -21,7 +21,25 @@ from collections.abc import Callable, Sequence
 from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 
-__all__ = ["make_ray_collector"]
+__all__ = ["WORKERS_JOIN_S", "make_ray_collector"]
+
+#: Seconds the learner waits for every actor to join the weight sync. TorchRL 0.14 waits
+#: 60 s (``torchrl.weight_update._ray._DIST_TIMEOUT``), less than actors importing torch
+#: and building their env take on a loaded 2-core machine ("DistStoreError: wait timeout
+#: after 60000ms, keys: /weight-sync/...").
+WORKERS_JOIN_S = 300.0
+
+
+def _allow_slow_workers(seconds: float) -> None:
+    """Raise TorchRL's weight-sync wait to ``seconds`` in this (the learner's) process,
+    where the store waits for the actors; never lower it."""
+    from datetime import timedelta
+
+    from torchrl.weight_update import _ray
+
+    current = getattr(_ray, "_DIST_TIMEOUT", None)
+    if isinstance(current, timedelta) and current.total_seconds() < seconds:
+        _ray._DIST_TIMEOUT = timedelta(seconds=seconds)
 
 
 def make_ray_collector(
@@ -51,6 +69,7 @@ def make_ray_collector(
         from torchrl.collectors.distributed import RayCollector
     except ImportError as error:  # pragma: no cover - depends on the install
         raise ImportError('collector=ray needs Ray: pip install "vpp[ray]"') from error
+    _allow_slow_workers(WORKERS_JOIN_S)
     workers = len(env_kwargs)
     if address is None:
         init = {"num_cpus": workers, "include_dashboard": False, "log_to_driver": False}
