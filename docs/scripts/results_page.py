@@ -385,21 +385,21 @@ def _distinct_learned(runs: list[tuple[Path, dict]]) -> list[tuple[Path, dict]]:
     shared = {label for label, count in learned.items() if count > 1}
     # the checkpoint behind each run's rows, read only for runs with a shared label
     facts = [(_checkpoint_facts(s) or {}) if shared & s["policies"].keys() else {} for _, s in runs]
-
-    def framed(label: str, checkpoint: dict) -> str:
-        return f"{label}, {int(checkpoint['frames']):,} frames"
-
+    # per run: its shared labels with their checkpoint's frames
+    framed = [
+        {label: f"{label}, {int(c['frames']):,} frames" for label in s["policies"] if label in shared}
+        if c.get("frames")
+        else {}
+        for (_, s), c in zip(runs, facts, strict=True)
+    ]
     sources = {}  # a label with its frames -> the checkpoints it stands for
-    for (_, summary), checkpoint in zip(runs, facts, strict=True):
-        for label in shared & summary["policies"].keys() if checkpoint.get("frames") else ():
-            sources.setdefault(framed(label, checkpoint), set()).add(str(checkpoint.get("source")))
+    for labels, checkpoint in zip(framed, facts, strict=True):
+        for label in labels.values():
+            sources.setdefault(label, set()).add(str(checkpoint.get("source")))
     out = []
-    for (run_dir, summary), checkpoint in zip(runs, facts, strict=True):
-        renamed = {}
-        for label in shared & summary["policies"].keys() if checkpoint.get("frames") else ():
-            renamed[label] = framed(label, checkpoint)
-            if len(sources[renamed[label]]) > 1:
-                renamed[label] += f", run {_run_name(str(checkpoint['source']))}"
+    for (run_dir, summary), labels, checkpoint in zip(runs, framed, facts, strict=True):
+        run = f", run {_run_name(str(checkpoint.get('source')))}"
+        renamed = {old: new + (run if len(sources[new]) > 1 else "") for old, new in labels.items()}
         if renamed:
             policies = {renamed.get(label, label): row for label, row in summary["policies"].items()}
             meta = {**summary["meta"], "original_labels": {new: old for old, new in renamed.items()}}

@@ -66,8 +66,8 @@ def plot_coverage_curves(
 
 
 def _colors(count: int) -> list:
-    """``count`` distinguishable line colours: matplotlib's ten, or its twenty where more
-    curves share a panel (the ten would repeat)."""
+    """``count`` distinguishable line colours: matplotlib's ten (its default cycle), or its
+    twenty where more curves share a panel (the ten would repeat)."""
     cmap = matplotlib.colormaps["tab10" if count <= 10 else "tab20"]
     return [cmap(i % cmap.N) for i in range(count)]
 
@@ -135,13 +135,13 @@ def plot_fruit_curves(
     grid = torch.linspace(0.0, max(end, 1e-6), 200, dtype=torch.float64)
     for column, (key, label) in enumerate(_FRUIT_PANELS):
         by_time, by_step = axes[0, column], axes[1, column]
-        for name, by_key in curves.items():
+        for (name, by_key), color in zip(curves.items(), _colors(len(curves)), strict=True):
             clock, values = by_key["sim_time"].to(torch.float64), by_key[key].to(torch.float64)
             # the value of the last step taken by each grid time (0 before the first)
             index = torch.searchsorted(clock.contiguous(), grid.expand(clock.shape[0], -1).contiguous(), right=True) - 1
             sampled = torch.where(index >= 0, values.gather(1, index.clamp(min=0)), torch.zeros_like(grid))
-            _mean_band(by_time, grid, sampled, name)
-            _mean_band(by_step, torch.arange(1, values.shape[1] + 1), values, name)
+            _mean_band(by_time, grid, sampled, name, color=color)
+            _mean_band(by_step, torch.arange(1, values.shape[1] + 1), values, name, color=color)
         _label(by_time, "simulated time (s)", label)
         _label(by_step, "step", label)
     return _finish(fig, title, path)
